@@ -1,0 +1,1 @@
+"""Launcher, recorder, scoring, run configurations and the quad command."""

@@ -1,0 +1,27 @@
+import re
+from pathlib import Path
+
+from setuptools import setup
+
+PACKAGE = 'quad_msgs_py'
+# One source of truth for the version: package.xml.
+VERSION = re.search(r'<version>([^<]+)</version>',
+                    (Path(__file__).parent / 'package.xml').read_text()).group(1)
+
+setup(
+    name=PACKAGE,
+    version=VERSION,
+    packages=[PACKAGE],
+    package_data={PACKAGE: ['config/*.yaml', 'data/*']},  # configs, shipped weights
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='quadsitl developers',
+    maintainer_email='quadsitl@example.org',
+    description='The quadsitl message contract: topic names, QoS, frames and conversions between the paper state vector and ROS 2 messages.',
+    license='Apache-2.0',
+    entry_points={'console_scripts': []},
+)

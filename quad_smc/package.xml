@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>quad_smc</name>
+  <version>0.1.0</version>
+  <description>Sliding mode controller (eq. 30-36) with x-y outer loop and the reference trajectory; and its ROS 2 node.</description>
+  <maintainer email="quadsitl@example.org">quadsitl developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>quad_msgs_py</exec_depend>
+  <exec_depend>quad_plant</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
