@@ -47,7 +47,10 @@ plant:
       azimuth_deg: 0.0          # direction the wind comes from, clockwise from north
       altitude_m: 10.0          # fixed turbulence altitude: a stationary process
       airspeed_mps: 0.0         # advection speed V; 0 = use W20 (the mean wind speed)
-      gain: 1.0                 # k_w (1/s): disturbance acceleration k_w * v_wind on xdot, ydot, zdot
+      # k_w (1/s): disturbance acceleration k_w * v_wind on xdot, ydot, zdot. 0.3 1/s is a
+      # linear drag of 0.2 kg/s on the 0.65 kg vehicle; the notes' k_w = 1 (config
+      # `strong-wind`) gives 1.45 m/s^2 rms gust accelerations, see README.
+      gain: 0.3
       injection: acceleration   # acceleration | drag  (drag: k_w * (v_wind - v))
     noise:
       enabled: true
@@ -70,8 +73,8 @@ controller:
     kd: [1.0, 1.0, 3.75, 3.5, 3.5, 2.5]
     ks: [4.0, 3.75, 5.5, 6.0, 6.0, 5.0]
     boundary_layer: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]   # p_k of eq. (34); not given in the paper
-    max_tilt_rad: 0.5           # clip of desired roll and pitch from the x-y loop
-    attitude_ref_filter_hz: 5.0 # filtered differentiator for phi_d, theta_d
+    max_tilt_rad: 0.4           # clip of the combined desired tilt from the x-y loop
+    attitude_ref_filter_hz: 2.0 # filtered differentiators for phi_d, theta_d rates
     yaw_torque_over_l: false    # eq. (36) divides U4 by l too; false = plant's psi'' = U4/Iz
     reference:
       x_m: 1.0                  # unit step on x and y from t = 0
@@ -86,8 +89,10 @@ controller:
 smo:
   ros__parameters:
     # Sliding mode observer on each (position, rate) pair with the nominal model (ref. [14]).
-    l1: [4.0, 4.0, 4.0, 8.0, 8.0, 8.0]
-    l2: [4.0, 4.0, 4.0, 16.0, 16.0, 16.0]
+    # Channels x, y, z, phi, theta, psi. Linear part: double poles at 4 rad/s (position) and
+    # 2 rad/s (attitude: no unmodelled torque, so the model carries the estimate).
+    l1: [8.0, 8.0, 8.0, 4.0, 4.0, 4.0]
+    l2: [16.0, 16.0, 16.0, 4.0, 4.0, 4.0]
     k1: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
-    k2: [1.0, 1.0, 1.0, 2.0, 2.0, 2.0]
+    k2: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
     boundary_layer: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]   # eps of sat(e/eps)

@@ -1,0 +1,211 @@
+"""Run configuration: ROS 2 parameter files, named overlays, `--set` paths, validation.
+
+A configuration file has one section per node, `<section>: ros__parameters: {...}`; the
+resolved configuration is the plain dict {section: params}. `default.yaml` defines every
+key; a named configuration (a file in this package's config folder, `--config NAME`) or a
+user file (`--config FILE`) is an overlay that may only change keys `default.yaml` has (new
+top-level sections are allowed: they configure user observers). `--set a.b.c=VALUE` sets one
+key; VALUE is parsed as YAML (numbers, lists, booleans, strings).
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from importlib import resources
+from pathlib import Path
+
+import yaml
+
+from quad_msgs_py.graph import active_observers
+
+CONFIG_PACKAGE = 'quad_bringup'
+
+
+class ConfigError(ValueError):
+    """A malformed or invalid configuration, with a message naming the key."""
+
+
+def config_dir() -> Path:
+    return Path(str(resources.files(CONFIG_PACKAGE) / 'config'))
+
+
+def named_configs() -> list[str]:
+    return sorted(p.stem for p in config_dir().glob('*.yaml'))
+
+
+def load_parameter_file(path) -> dict:
+    """{section: params} from a ROS 2 parameter file."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f'configuration file not found: {path}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {exc}') from None
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f'{path}: expected sections `<node>: ros__parameters: ...`')
+    out = {}
+    for section, body in raw.items():
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'}:
+            raise ConfigError(f'{path}: section {section!r} must contain exactly '
+                              f'`ros__parameters:` (ROS 2 parameter-file format)')
+        params = body['ros__parameters'] or {}
+        if not isinstance(params, dict):
+            raise ConfigError(f'{path}: {section}.ros__parameters must be a mapping')
+        out[str(section)] = params
+    return out
+
+
+def _locate(name_or_file: str) -> Path:
+    candidate = Path(name_or_file)
+    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
+        return candidate
+    named = config_dir() / f'{name_or_file}.yaml'
+    if not named.exists():
+        raise ConfigError(f'unknown configuration {name_or_file!r}: named configurations are '
+                          f'{named_configs()}, or give a .yaml file')
+    return named
+
+
+def _same_kind(default, value) -> bool:
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(default, bool) and isinstance(value, bool)
+    if isinstance(default, (int, float)):
+        return isinstance(value, (int, float))
+    if isinstance(default, str):
+        return isinstance(value, str)
+    if isinstance(default, list):
+        return isinstance(value, list)
+    if isinstance(default, dict):
+        return isinstance(value, dict)
+    return True
+
+
+def _overlay(base: dict, overlay: dict, where: str, strict: bool) -> None:
+    for key, value in overlay.items():
+        path = f'{where}.{key}' if where else str(key)
+        if key not in base:
+            if strict:
+                raise ConfigError(f'unknown configuration key {path!r}'
+                                  + _suggest(key, base))
+            base[key] = copy.deepcopy(value)
+            continue
+        current = base[key]
+        if isinstance(current, dict) and isinstance(value, dict):
+            # Case tables may gain new cases; everything else must exist in the default.
+            _overlay(current, value, path, strict=strict and key != 'cases')
+        elif not _same_kind(current, value):
+            raise ConfigError(f'{path}: expected {type(current).__name__} like '
+                              f'{current!r}, got {value!r}')
+        else:
+            base[key] = copy.deepcopy(value)
+
+
+def _suggest(key, mapping) -> str:
+    import difflib
+    close = difflib.get_close_matches(str(key), [str(k) for k in mapping], n=1)
+    return f' (did you mean {close[0]!r}?)' if close else f'; known keys: {sorted(map(str, mapping))}'
+
+
+def parse_set(assignment: str) -> tuple[list[str], object]:
+    if '=' not in assignment:
+        raise ConfigError(f'--set expects KEY=VALUE, got {assignment!r}')
+    key, _, text = assignment.partition('=')
+    parts = [p for p in key.strip().split('.') if p]
+    if len(parts) < 2:
+        raise ConfigError(f'--set key {key!r} must be SECTION.KEY[.SUBKEY...], e.g. '
+                          f'plant.actuator.delay_s')
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'--set {key}: cannot parse value {text!r}: {exc}') from None
+    return parts, value
+
+
+def _nest(parts, value) -> dict:
+    out: dict = {}
+    cursor = out
+    for p in parts[:-1]:
+        cursor = cursor.setdefault(p, {})
+    cursor[parts[-1]] = value
+    return out
+
+
+def resolve(config: str | None = None, sets=(), **run_overrides) -> dict:
+    """The full configuration: default, then the named/file overlay, then --set, then options.
+
+    run_overrides are `run` keys from command-line options (case, seed, duration_s, ...);
+    None values are ignored.
+    """
+    resolved = load_parameter_file(config_dir() / 'default.yaml')
+    if config and config != 'default':
+        _overlay(resolved, load_parameter_file(_locate(config)), '', strict=True)
+    for assignment in sets:
+        parts, value = parse_set(assignment)
+        _overlay(resolved, _nest(parts, value), '', strict=parts[0] in resolved)
+    run = {k: v for k, v in run_overrides.items() if v is not None}
+    if run:
+        _overlay(resolved, {'run': run}, '', strict=True)
+    validate(resolved)
+    return resolved
+
+
+def validate(cfg: dict) -> None:
+    """Cross-key checks every node relies on (each node validates its own section too)."""
+    from quad_msgs_py.topics import validate_observer_name
+    from quad_plant.params import vehicle_params
+    from quad_plant.plant import steps_for
+    run = cfg['run']
+    rate = run['rate_hz']
+    if not isinstance(rate, (int, float)) or not rate > 0:
+        raise ConfigError(f'run.rate_hz must be a positive number, got {rate!r}')
+    if run['case'] not in cfg['vehicle']['cases']:
+        raise ConfigError(f"run.case {run['case']!r} is not one of "
+                          f"{sorted(cfg['vehicle']['cases'])}")
+    if run['mode'] not in ('lockstep', 'realtime'):
+        raise ConfigError(f"run.mode must be lockstep or realtime, got {run['mode']!r}")
+    if not run['duration_s'] > 0:
+        raise ConfigError('run.duration_s must be positive')
+    try:
+        steps_for(run['duration_s'], rate, 'run.duration_s')
+        steps_for(cfg['plant']['actuator']['delay_s'], rate, 'plant.actuator.delay_s')
+        if cfg['plant']['noise']['enabled']:
+            steps_for(cfg['plant']['noise']['hold_s'], rate, 'plant.noise.hold_s')
+        for case in cfg['vehicle']['cases']:
+            vehicle_params(cfg['vehicle'], case)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if not run['timeout_s'] > 0:
+        raise ConfigError('run.timeout_s must be positive')
+    observers = run['observers']
+    if not isinstance(observers, list) or not observers:
+        raise ConfigError('run.observers must be a non-empty list of observer names')
+    for name in observers:
+        try:
+            validate_observer_name(name)
+        except ValueError as exc:
+            raise ConfigError(f'run.observers: {exc}') from None
+    if len(set(observers)) != len(observers):
+        raise ConfigError(f'run.observers has duplicates: {observers}')
+    feedback = cfg['controller']['feedback']
+    if feedback not in active_observers(cfg):
+        raise ConfigError(f'controller.feedback {feedback!r} is not among the observers that '
+                          f'run: {active_observers(cfg)}')
+    if cfg['controller']['model'] not in ('nominal', 'case'):
+        raise ConfigError("controller.model must be 'nominal' or 'case'")
+
+
+def to_parameter_file(cfg: dict) -> str:
+    return yaml.safe_dump({s: {'ros__parameters': p} for s, p in cfg.items()},
+                          sort_keys=False)
+
+
+def canonical_json(cfg: dict) -> str:
+    return json.dumps(cfg, sort_keys=True, separators=(',', ':'))
+
+
+def config_hash(cfg: dict) -> str:
+    return hashlib.sha256(canonical_json(cfg).encode()).hexdigest()

@@ -1,0 +1,5 @@
+# The notes' recommended gust injection gain k_w = 1 1/s (default: 0.3 1/s; see README).
+plant:
+  ros__parameters:
+    wind:
+      gain: 1.0

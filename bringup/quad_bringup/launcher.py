@@ -1,0 +1,295 @@
+"""Starts a run's node graph, watches it, records it, stops it, scores it.
+
+Every node runs in its own process and process group (`os.setsid`), with a parent-death
+signal so no node outlives a SIGKILLed launcher. Shutdown: producers first (plant,
+controller, observers), the recorder last, each group SIGINT -> SIGTERM -> SIGKILL.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .config import config_hash, to_parameter_file
+from .domain import DomainLease, apply_to_this_process, run_environment
+from quad_msgs_py.graph import active_observers
+from quad_msgs_py import topics as T
+
+PR_SET_PDEATHSIG = 1
+STOP_GRACE_S = (5.0, 3.0)   # SIGINT, then SIGTERM, then SIGKILL
+
+
+def _die_with_parent():
+    """preexec_fn: SIGTERM this child when the launcher dies (Linux prctl)."""
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    argv: list
+    popen: subprocess.Popen
+    log_path: Path
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    bag_dir: Path
+    outcome: str
+    reason: str
+    end_info: dict
+    wall_s: float
+    sim_s: float
+    domain_id: int
+    exit_codes: dict = field(default_factory=dict)
+    recovered: dict | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float('nan')
+
+
+def software_version() -> str:
+    from importlib.metadata import version
+    try:
+        return version('quad_bringup')
+    except Exception:  # noqa: BLE001
+        return 'unknown'
+
+
+def run_metadata(cfg: dict) -> dict:
+    """What the bag stores as `quad_run`: the resolved configuration and its context."""
+    return {'config': cfg, 'case': cfg['run']['case'], 'seed': cfg['run']['seed'],
+            'observers': active_observers(cfg), 'config_sha256': config_hash(cfg),
+            'software_version': software_version(), 'weights': {}}
+
+
+def spawn(name: str, argv: list, env: dict, log_dir: Path) -> NodeProcess:
+    log_path = log_dir / f'{name}.log'
+    log = open(log_path, 'wb')
+    popen = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, start_new_session=True,
+                             preexec_fn=_die_with_parent)
+    log.close()
+    return NodeProcess(name, argv, popen, log_path)
+
+
+def stop(processes: list[NodeProcess]):
+    """SIGINT -> SIGTERM -> SIGKILL to each process group, all at once per stage."""
+    for sig, grace in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]),
+                       (signal.SIGKILL, 2.0)):
+        alive = [p for p in processes if p.alive()]
+        if not alive:
+            break
+        for p in alive:
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace
+        while time.monotonic() < deadline and any(p.alive() for p in alive):
+            time.sleep(0.02)
+    for p in processes:
+        try:                                   # anything left in the group (grandchildren)
+            os.killpg(p.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        p.popen.wait()
+
+
+class Progress:
+    """One status line: sim time, real-time factor, ETA."""
+
+    def __init__(self, total_s: float, enabled: bool):
+        self.total_s = total_s
+        self.enabled = enabled
+        self.t0 = None
+        self.last_print = 0.0
+
+    def update(self, sim_s: float, final: bool = False):
+        now = time.monotonic()
+        if self.t0 is None:
+            self.t0 = now
+        if not self.enabled or (not final and now - self.last_print < 0.5):
+            return
+        self.last_print = now
+        wall = now - self.t0
+        rtf = sim_s / wall if wall > 0 else 0.0
+        eta = (self.total_s - sim_s) / rtf if rtf > 0 else float('inf')
+        line = (f'\r  sim {sim_s:7.2f} / {self.total_s:.0f} s   real-time factor {rtf:5.2f}'
+                f'   ETA {eta:6.1f} s ')
+        sys.stderr.write(line + ('\n' if final else ''))
+        sys.stderr.flush()
+
+
+def node_commands(cfg: dict, config_path: Path, bag_dir: Path, metadata_path: Path) -> list:
+    """(name, argv) for every node, in start order: recorder first, plant last."""
+    py = sys.executable
+    cmds = [('recorder', [py, '-m', 'quad_bringup.recorder_node', '--config', str(config_path),
+                          '--out', str(bag_dir), '--metadata', str(metadata_path)])]
+    user_classes = cfg['run'].get('observer_classes', {}) or {}
+    for name in active_observers(cfg):
+        argv = [py, '-m', 'quad_observers.node', '--config', str(config_path), '--name', name]
+        if name in user_classes:
+            argv += ['--class', user_classes[name]]
+        cmds.append((name, argv))
+    cmds.append(('controller', [py, '-m', 'quad_smc.node', '--config', str(config_path)]))
+    cmds.append(('plant', [py, '-m', 'quad_plant.node', '--config', str(config_path)]))
+    return cmds
+
+
+def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -> RunResult:
+    """Fly one configuration as the node graph; leaves the run folder of SPEC.md."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Int64, String
+
+    from quad_msgs_py.qos import qos_for
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if (out_dir / 'flight').exists():
+        raise FileExistsError(f'{out_dir}/flight exists already: choose a new --out')
+    log_dir = out_dir / 'logs'
+    log_dir.mkdir(exist_ok=True)
+    config_path = out_dir / 'config.json'
+    config_path.write_text(json.dumps(cfg, indent=1, sort_keys=True))
+    (out_dir / 'config.yaml').write_text(to_parameter_file(cfg))
+    metadata_path = out_dir / 'run_metadata.json'
+    metadata_path.write_text(json.dumps(run_metadata(cfg), indent=1, sort_keys=True))
+    bag_dir = out_dir / 'flight'
+    rate = float(cfg['run']['rate_hz'])
+    duration = float(cfg['run']['duration_s'])
+    timeout_s = float(cfg['run']['timeout_s'])
+
+    run_id = uuid.uuid4().hex[:12]
+    lease = DomainLease.acquire()
+    env = run_environment(lease.domain_id, run_id)
+    env['ROS_LOG_DIR'] = str(log_dir / 'ros')
+    apply_to_this_process(lease.domain_id, run_id)
+
+    stop_requested = []
+    previous = {s: signal.signal(s, lambda signum, frame: stop_requested.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=lease.domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    monitor = rclpy.create_node('launcher', context=context)
+    state = {'progress': -1, 'end': None}
+    monitor.create_subscription(Int64, T.SYNC_PROGRESS,
+                                lambda m: state.__setitem__('progress', max(state['progress'], m.data)),
+                                qos_for(T.SYNC_PROGRESS))
+    monitor.create_subscription(String, T.SYNC_END,
+                                lambda m: state.__setitem__('end', json.loads(m.data)),
+                                qos_for(T.SYNC_END))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(monitor)
+
+    processes: list[NodeProcess] = []
+    progress = Progress(duration, show_progress)
+    started = time.monotonic()
+    first_progress_wall = None
+    last_advance_wall = started
+    last_progress = -1
+    reason = ''
+    try:
+        for name, argv in node_commands(cfg, config_path, bag_dir, metadata_path):
+            processes.append(spawn(name, argv, env, log_dir))
+        write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True)
+        by_name = {p.name: p for p in processes}
+        # A generous hang watchdog: the plant's own timeouts end a stuck flight long before.
+        stall_limit = float(cfg['run']['startup_timeout_s']) + timeout_s * (len(processes) + 2) + 10
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if state['progress'] > last_progress:
+                if first_progress_wall is None:
+                    first_progress_wall = now
+                last_progress = state['progress']
+                last_advance_wall = now
+                progress.update((last_progress + 1) / rate)
+            if not by_name['recorder'].alive():
+                break                                   # bag finished (or recorder died)
+            if stop_requested:
+                reason = f'stopped by signal {signal.Signals(stop_requested[0]).name}'
+                break
+            if not by_name['plant'].alive() and state['end'] is None:
+                reason = f'plant exited with code {by_name["plant"].popen.returncode}'
+                break
+            if now - last_advance_wall > stall_limit:
+                reason = f'no progress for {stall_limit:.0f} s (hang watchdog)'
+                break
+        end_wall = time.monotonic()
+        progress.update((max(last_progress, 0) + 1) / rate, final=True)
+    finally:
+        producers = [p for p in processes if p.name != 'recorder']
+        stop(producers)
+        stop([p for p in processes if p.name == 'recorder'])
+        write_graph_json(out_dir, run_id, lease.domain_id, processes, live=False)
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        lease.release()
+
+    exit_codes = {p.name: p.popen.returncode for p in processes}
+    recovered = None
+    if exit_codes.get('recorder') != 0:
+        recovered = recover_bag(bag_dir)
+    end = state['end'] or {}
+    outcome = end.get('outcome', 'aborted')
+    if reason and outcome == 'completed':
+        reason = ''
+    if not end:
+        reason = reason or 'the flight did not end normally'
+    else:
+        reason = reason or end.get('reason', '')
+    wall = end_wall - (first_progress_wall or started)
+    sim = (max(last_progress, 0) + 1) / rate
+    result = RunResult(out_dir=out_dir, bag_dir=bag_dir, outcome=outcome, reason=reason,
+                       end_info=end, wall_s=wall, sim_s=sim, domain_id=lease.domain_id,
+                       exit_codes=exit_codes, recovered=recovered)
+    if score:
+        from .score import write_run_scores
+        write_run_scores(out_dir, bag_dir, launcher_outcome=outcome, launcher_reason=reason)
+    return result
+
+
+def recover_bag(bag_dir: Path) -> dict | None:
+    """The recorder died: turn every complete chunk into a finished bag, keep the raw file."""
+    from .bag import recover
+    raws = sorted(bag_dir.glob('*.mcap')) if bag_dir.exists() else []
+    if not raws:
+        return None
+    raw_dir = bag_dir.with_name(bag_dir.name + '.raw')
+    bag_dir.rename(raw_dir)
+    return recover(raw_dir / raws[0].name, bag_dir)
+
+
+def write_graph_json(out_dir: Path, run_id: str, domain_id: int, processes, live: bool):
+    graph = {'run_id': run_id, 'domain_id': domain_id, 'launcher_pid': os.getpid(),
+             'live': live, 'nodes': {p.name: {'pid': p.pid, 'argv': p.argv,
+                                              'log': str(p.log_path)} for p in processes}}
+    tmp = out_dir / 'graph.json.tmp'
+    tmp.write_text(json.dumps(graph, indent=1))
+    tmp.replace(out_dir / 'graph.json')

@@ -1,0 +1,53 @@
+"""Who publishes and subscribes what: the node graph of SPEC.md as data.
+
+Every node derives from this plan how many peers each of its publishers must match before
+it announces itself ready on /quad/sync/ready, and the plant starts step 0 only when every
+node of the plan has announced. One plan, so no node hard-codes another's topics.
+"""
+from __future__ import annotations
+
+from . import topics as T
+
+PLANT = 'plant'
+CONTROLLER = 'controller'
+RECORDER = 'recorder'
+LAUNCHER = 'launcher'
+
+
+def active_observers(config: dict) -> list[str]:
+    """Observer nodes of a run (resolved configuration), the truth oracle last if enabled."""
+    names = list(config['run']['observers'])
+    if config['run'].get('truth_oracle') and T.ORACLE_NAME not in names:
+        names.append(T.ORACLE_NAME)
+    return names
+
+
+def graph_plan(observers: list[str], feedback: str) -> dict[str, dict[str, set[str]]]:
+    """{node: {'pub': topics, 'sub': topics}} for a run with these observer nodes."""
+    plan = {
+        PLANT: {'pub': {T.CLOCK, T.TRUTH, T.MEASUREMENT, T.WIND, T.ROTOR_SPEEDS, T.DIAGNOSTICS,
+                        T.SYNC_END, T.SYNC_READY},
+                'sub': {T.ROTOR_CMD, T.SYNC_PROGRESS, T.SYNC_READY}
+                | {T.estimate_topic(n) for n in observers}},
+        CONTROLLER: {'pub': {T.CONTROL, T.ROTOR_CMD, T.REFERENCE, T.FEEDBACK, T.DIAGNOSTICS,
+                             T.SYNC_READY},
+                     'sub': {T.estimate_topic(feedback)}},
+        RECORDER: {'pub': {T.SYNC_PROGRESS, T.SYNC_READY},
+                   'sub': {t for t, _ in T.recorded_topics(observers)} | {T.SYNC_END}},
+        LAUNCHER: {'pub': set(), 'sub': {T.SYNC_PROGRESS, T.SYNC_END}},
+    }
+    for name in observers:
+        source = T.TRUTH if name == T.ORACLE_NAME else T.MEASUREMENT
+        plan[name] = {'pub': {T.estimate_topic(name), T.DIAGNOSTICS, T.SYNC_READY},
+                      'sub': {source, T.CONTROL}}
+    return plan
+
+
+def expected_subscribers(plan: dict, node: str, topic: str) -> int:
+    """How many *other* nodes of the plan subscribe to `topic` (what `node`'s publisher must match)."""
+    return sum(1 for other, io in plan.items() if other != node and topic in io['sub'])
+
+
+def nodes_that_announce(plan: dict) -> set[str]:
+    """Nodes that publish /quad/sync/ready (all but the launcher's monitor)."""
+    return {n for n, io in plan.items() if T.SYNC_READY in io['pub']}

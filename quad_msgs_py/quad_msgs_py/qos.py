@@ -1,0 +1,127 @@
+"""QoS profiles of the quadsitl graph, and their rosbag2 (Jazzy) metadata form.
+
+Publishers and subscribers of a topic both use ``qos_for(topic)``, so every pair matches.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
+
+from . import topics as _t
+
+#: Every per-step topic (/clock included): nothing may be lost, a lagging reader is buffered.
+STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      liveliness=LivelinessPolicy.AUTOMATIC)
+#: Latched state: /quad/feedback, /quad/sync/ready, /quad/sync/end (a late joiner gets the last).
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         liveliness=LivelinessPolicy.AUTOMATIC)
+#: /diagnostics.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE,
+                             liveliness=LivelinessPolicy.AUTOMATIC)
+#: /quad/sync/recorder_progress.
+SYNC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      liveliness=LivelinessPolicy.AUTOMATIC)
+
+_BY_TOPIC = {
+    _t.CLOCK: STEP_QOS, _t.TRUTH: STEP_QOS, _t.MEASUREMENT: STEP_QOS, _t.WIND: STEP_QOS,
+    _t.ROTOR_SPEEDS: STEP_QOS, _t.ROTOR_CMD: STEP_QOS, _t.CONTROL: STEP_QOS,
+    _t.REFERENCE: STEP_QOS,
+    _t.FEEDBACK: LATCHED_QOS, _t.SYNC_READY: LATCHED_QOS, _t.SYNC_END: LATCHED_QOS,
+    _t.DIAGNOSTICS: DIAGNOSTICS_QOS,
+    _t.SYNC_PROGRESS: SYNC_QOS,
+}
+
+
+def qos_for(topic: str) -> QoSProfile:
+    """The QoS profile of a graph topic (estimate topics: STEP_QOS). ValueError if unknown.
+
+    Returns the shared module-level profile: do not modify it.
+    """
+    q = _BY_TOPIC.get(topic)
+    if q is not None:
+        return q
+    if _t.observer_from_topic(topic) is not None:
+        return STEP_QOS
+    raise ValueError(f'no QoS defined for topic {topic!r}: not a quadsitl graph topic')
+
+
+# rosbag2 Jazzy (metadata version 9) writes policies as rmw's strings and durations as
+# {sec, nsec}; "unspecified" durations (0) are what DDS reports as infinite.
+_INFINITE_SEC = 9223372036
+_INFINITE_NSEC = 854775807
+_HISTORY = {HistoryPolicy.SYSTEM_DEFAULT: 'system_default', HistoryPolicy.KEEP_LAST: 'keep_last',
+            HistoryPolicy.KEEP_ALL: 'keep_all', HistoryPolicy.UNKNOWN: 'unknown'}
+_RELIABILITY = {ReliabilityPolicy.SYSTEM_DEFAULT: 'system_default',
+                ReliabilityPolicy.RELIABLE: 'reliable',
+                ReliabilityPolicy.BEST_EFFORT: 'best_effort',
+                ReliabilityPolicy.UNKNOWN: 'unknown',
+                ReliabilityPolicy.BEST_AVAILABLE: 'best_available'}
+_DURABILITY = {DurabilityPolicy.SYSTEM_DEFAULT: 'system_default',
+               DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local',
+               DurabilityPolicy.VOLATILE: 'volatile',
+               DurabilityPolicy.UNKNOWN: 'unknown',
+               DurabilityPolicy.BEST_AVAILABLE: 'best_available'}
+# What a publisher's endpoint info reports for a system-default liveliness: automatic.
+_LIVELINESS = {LivelinessPolicy.SYSTEM_DEFAULT: 'automatic',
+               LivelinessPolicy.AUTOMATIC: 'automatic',
+               LivelinessPolicy.MANUAL_BY_TOPIC: 'manual_by_topic',
+               LivelinessPolicy.UNKNOWN: 'unknown',
+               LivelinessPolicy.BEST_AVAILABLE: 'best_available'}
+
+
+def _duration_lines(key: str, duration) -> list[str]:
+    ns = int(duration.nanoseconds)
+    if ns <= 0 or ns >= 2 ** 63 - 1:        # unspecified (0) or infinite
+        sec, nsec = _INFINITE_SEC, _INFINITE_NSEC
+    else:
+        sec, nsec = divmod(ns, 1_000_000_000)
+    return [f'  {key}:', f'    sec: {sec}', f'    nsec: {nsec}']
+
+
+def offered_qos_yaml(qos: QoSProfile | Iterable[QoSProfile]) -> str:
+    """The ``offered_qos_profiles`` string rosbag2 Jazzy stores for a channel.
+
+    One profile (or a sequence of them, one per publisher) -> a YAML list of mappings with
+    history, depth, reliability, durability, deadline, lifespan, liveliness,
+    liveliness_lease_duration, avoid_ros_namespace_conventions, in yaml-cpp's block style
+    (no trailing newline), e.g. for STEP_QOS::
+
+        - history: keep_last
+          depth: 1000
+          reliability: reliable
+          durability: volatile
+          deadline:
+            sec: 9223372036
+            nsec: 854775807
+          ...
+    """
+    profiles = [qos] if isinstance(qos, QoSProfile) else list(qos)
+    if not profiles:
+        raise ValueError('offered_qos_yaml needs at least one QoSProfile')
+    lines: list[str] = []
+    for p in profiles:
+        if not isinstance(p, QoSProfile):
+            raise ValueError(f'expected rclpy.qos.QoSProfile, got {type(p).__name__}')
+        block = [f'history: {_HISTORY[p.history]}',
+                 f'  depth: {int(p.depth)}',
+                 f'  reliability: {_RELIABILITY[p.reliability]}',
+                 f'  durability: {_DURABILITY[p.durability]}']
+        block += _duration_lines('deadline', p.deadline)
+        block += _duration_lines('lifespan', p.lifespan)
+        block.append(f'  liveliness: {_LIVELINESS[p.liveliness]}')
+        block += _duration_lines('liveliness_lease_duration', p.liveliness_lease_duration)
+        block.append('  avoid_ros_namespace_conventions: '
+                     + ('true' if p.avoid_ros_namespace_conventions else 'false'))
+        block[0] = '- ' + block[0]
+        lines += block
+    return '\n'.join(lines)

@@ -1,0 +1,126 @@
+"""What every quadsitl node shares: readiness handshake, events, diagnostics, spinning.
+
+Nodes stay thin: subclasses convert messages (quad_msgs_py.convert) and delegate to a
+ROS-free core; this base only handles the graph plumbing.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from . import diagnostics as D
+from . import topics as T
+from .graph import active_observers, expected_subscribers, graph_plan
+from .qos import qos_for
+
+# DDS stays on this machine unless the user opted in (set before any rclpy.init).
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def load_run_config(path: str) -> dict:
+    with open(path, encoding='utf-8') as f:
+        return json.load(f)
+
+
+class QuadNode(Node):
+    """A node of the quadsitl graph, built from the resolved run configuration."""
+
+    def __init__(self, node_name: str, config: dict):
+        super().__init__(node_name)
+        self.config = config
+        run = config['run']
+        self.rate_hz = float(run['rate_hz'])
+        self.observer_names = active_observers(config)
+        self.plan = graph_plan(self.observer_names, config['controller']['feedback'])
+        self.finished = False
+        self._ready_sent = False
+        self._publishers_to_match: list = []
+        self._diag_pub = None
+        self._ready_pub = None
+        self._last_stamp_ns = 0
+        self.event_counts: dict[str, int] = {}
+
+    # -- construction helpers ----------------------------------------------------------
+    def publisher(self, topic: str, msg_type=None):
+        msg_type = msg_type or T.message_class(T.type_of(topic))
+        pub = self.create_publisher(msg_type, topic, qos_for(topic))
+        need = expected_subscribers(self.plan, self.get_name(), topic)
+        if need:
+            self._publishers_to_match.append((pub, topic, need))
+        return pub
+
+    def subscription(self, topic: str, callback, raw: bool = False, msg_type=None):
+        msg_type = msg_type or T.message_class(T.type_of(topic))
+        return self.create_subscription(msg_type, topic, callback, qos_for(topic), raw=raw)
+
+    def start_handshake(self):
+        """Publish diagnostics/ready; announce readiness once every publisher has matched."""
+        from std_msgs.msg import String
+        if self._diag_pub is None and T.DIAGNOSTICS in self.plan[self.get_name()]['pub']:
+            self._diag_pub = self.publisher(T.DIAGNOSTICS)
+        self._ready_pub = self.create_publisher(String, T.SYNC_READY, qos_for(T.SYNC_READY))
+        self._ready_msg = String(data=self.get_name())
+        self._ready_timer = self.create_timer(0.02, self._check_ready)
+
+    def unmatched(self) -> list[str]:
+        return [f'{topic} ({pub.get_subscription_count()}/{need})'
+                for pub, topic, need in self._publishers_to_match
+                if pub.get_subscription_count() < need]
+
+    def _check_ready(self):
+        if self._ready_sent or self.unmatched():
+            return
+        self._ready_sent = True
+        self._ready_pub.publish(self._ready_msg)
+        self.destroy_timer(self._ready_timer)
+        self.on_ready()
+
+    def on_ready(self):
+        """Called once this node's publishers have all matched (override if needed)."""
+
+    # -- time ------------------------------------------------------------------------
+    def step_of(self, stamp_ns: int) -> int:
+        return int(round(stamp_ns * self.rate_hz / 1e9))
+
+    # -- diagnostics -------------------------------------------------------------------
+    def event(self, kind: str, detail: str, stamp_ns: int | None = None):
+        """Report an event on /diagnostics (and the log); it ends up in score.json."""
+        stamp = self._last_stamp_ns if stamp_ns is None else stamp_ns
+        self.event_counts[kind] = self.event_counts.get(kind, 0) + 1
+        self.get_logger().warning(f'{kind}: {detail}')
+        if self._diag_pub is not None:
+            status = D.event_status(self.get_name(), kind, stamp, detail)
+            self._diag_pub.publish(D.diagnostic_array(stamp, [status]))
+
+    def health(self, stamp_ns: int, values: dict):
+        if self._diag_pub is not None:
+            status = D.health_status(self.get_name(), values)
+            self._diag_pub.publish(D.diagnostic_array(stamp_ns, [status]))
+
+    def on_shutdown(self):
+        """Last words before the node is destroyed (override)."""
+
+
+def spin(node_factory, argv=None):
+    """Create the node and spin it until it finishes or SIGINT/SIGTERM; clean up always."""
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = node_factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            finally:
+                node.destroy_node()
+        rclpy.try_shutdown()

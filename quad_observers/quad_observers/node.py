@@ -1,0 +1,158 @@
+"""The generic observer node: hosts any class of the observer interface (SPEC.md).
+
+Each step k it holds y_k (/quad/measurement) and the controller's u_{k-1} (/quad/control,
+matched by stamp; u_{-1} is hover), calls `observer.step(y_k, u_{k-1}, dt)` and publishes
+the estimate stamped t_k on /observers/<name>/estimate. The truth oracle is fed /quad/truth.
+Messages that fail validation are reported on /diagnostics and replaced by the last good
+value; the node never exits on a message.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from quad_msgs_py import convert as C
+from quad_msgs_py import topics as T
+from quad_msgs_py.matching import StampMatcher
+from quad_msgs_py.quadnode import QuadNode, load_run_config, spin
+from quad_plant.mixing import mix
+from quad_plant.params import initial_rotor_speeds, vehicle_params
+
+from .base import ObserverInputError
+from .registry import load_class, observer_config
+
+MEASUREMENT_KEY = 'y'
+CONTROL_KEY = 'u'
+
+
+class ObserverNode(QuadNode):
+    def __init__(self, config: dict, name: str, class_spec: str | None = None):
+        T.validate_observer_name(name)
+        super().__init__(name, config)
+        self.observer_name = name
+        cls = load_class(class_spec or name)
+        self.dt = 1.0 / self.rate_hz
+        self.core = cls(observer_config(config, name), self.dt)
+        self.uses_truth = bool(getattr(self.core, 'uses_truth', False))
+        self.hover = mix(initial_rotor_speeds(config), vehicle_params(config['vehicle']))
+        self.inputs = StampMatcher(capacity=1024)
+        self.pub_estimate = self.publisher(T.estimate_topic(name))
+        if self.uses_truth:
+            self.subscription(T.TRUTH, self.on_truth)
+        else:
+            self.subscription(T.MEASUREMENT, self.on_measurement)
+            self.subscription(T.CONTROL, self.on_control)
+        self.next_step = None           # step index of the next estimate
+        self.last_y = None
+        self.last_u = None
+        self.steps = 0
+        self.start_handshake()
+
+    # -- inputs --------------------------------------------------------------------------
+    def on_measurement(self, msg):
+        stamp = C.header_ns(msg)
+        try:
+            y = C.msg_to_measurement(msg)
+        except C.MessageError as exc:
+            if self.last_y is None:
+                self.event('bad_input', f'measurement at {stamp} ns: {exc}; no good value yet, '
+                           'skipped', stamp)
+                return
+            self.event('bad_input', f'measurement at {stamp} ns: {exc}; using the last good '
+                       'measurement', stamp)
+            y = self.last_y
+        self.last_y = y
+        if not self.inputs.put(MEASUREMENT_KEY, stamp, y):
+            self.event('duplicate', f'second measurement stamped {stamp} ns ignored', stamp)
+            return
+        if self.next_step is None:
+            self.next_step = self.step_of(stamp)
+        self.try_step()
+
+    def on_control(self, msg):
+        stamp = C.header_ns(msg)
+        try:
+            u = C.wrench_to_control(msg)
+        except C.MessageError as exc:
+            self.event('bad_input', f'control at {stamp} ns: {exc}; using the last good '
+                       'control', stamp)
+            u = self.last_u if self.last_u is not None else self.hover
+        self.last_u = u
+        if not self.inputs.put(CONTROL_KEY, stamp, u):
+            self.event('duplicate', f'second control stamped {stamp} ns ignored', stamp)
+            return
+        self.try_step()
+
+    def on_truth(self, msg):
+        stamp = C.header_ns(msg)
+        try:
+            x = C.odometry_to_state(msg)
+        except C.MessageError as exc:
+            self.event('bad_input', f'truth at {stamp} ns: {exc}; skipped', stamp)
+            return
+        self.publish(stamp, self.core.estimate_from_truth(x))
+
+    # -- stepping ----------------------------------------------------------------------------
+    def try_step(self):
+        while self.next_step is not None:
+            k = self.next_step
+            stamp = C.stamp_ns(k, self.rate_hz)
+            y = self.inputs.get(MEASUREMENT_KEY, stamp)
+            if y is None:
+                return
+            if k == 0:
+                u_prev = self.hover
+            else:
+                u_prev = self.inputs.get(CONTROL_KEY, C.stamp_ns(k - 1, self.rate_hz))
+                if u_prev is None:
+                    if self.steps == 0:      # joining a running graph: no u_{k-1} recorded
+                        u_prev = self.hover
+                    else:
+                        return
+            try:
+                if self.steps == 0:
+                    self.core.reset(y, u_prev)
+                estimate = self.core.step(y, u_prev, self.dt)
+            except ObserverInputError as exc:
+                self.event('bad_input', f'step {k}: {exc}', stamp)
+                return
+            if estimate.shape != (12,) or not np.all(np.isfinite(estimate)):
+                self.event('nan', f'step {k}: the observer returned a non-finite or mis-sized '
+                           f'estimate {estimate.tolist()}; not published', stamp)
+                self.next_step = k + 1
+                self.inputs.discard_before(C.stamp_ns(k - 1, self.rate_hz))
+                continue
+            self.steps += 1
+            self.next_step = k + 1
+            self.inputs.discard_before(C.stamp_ns(k - 1, self.rate_hz))
+            self.publish(stamp, estimate)
+
+    def publish(self, stamp: int, estimate):
+        self._last_stamp_ns = stamp
+        self.pub_estimate.publish(C.state_to_odometry(estimate, stamp))
+        k = self.step_of(stamp)
+        if k % int(round(self.rate_hz)) == 0:
+            values = {'step': k}
+            try:
+                values.update({key: float(v) for key, v in self.core.diagnostics().items()
+                               if math.isfinite(float(v))})
+            except Exception as exc:  # noqa: BLE001 - a user's diagnostics must not kill the node
+                values['diagnostics_error'] = str(exc)
+            self.health(stamp, values)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description='quadsitl observer node')
+    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
+    parser.add_argument('--name', required=True, help='observer name (ROS name)')
+    parser.add_argument('--class', dest='class_spec', default=None,
+                        help='MODULE:CLASS of a user observer (default: the built-in NAME)')
+    args, ros_args = parser.parse_known_args(argv)
+    config = load_run_config(args.config)
+    spin(lambda: ObserverNode(config, args.name, args.class_spec), ros_args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,66 @@
+"""Sliding mode observer (paper ref. [14]) on the six (position, rate) pairs, nominal model.
+
+For each measured channel i (x, y, z, phi, theta, psi) with e_i = y_i - xhat_pos_i:
+    xhat_pos' = xhat_rate + l1 e + k1 |e|^(1/2) sat(e / eps)
+    xhat_rate' = f_nom,i(xhat, u) + l2 e + k2 sat(e / eps)
+With l1 = l2 = 0 this is the super-twisting observer of Davila, Fridman & Levant (2005)
+(k1 = lambda = 1.5 sqrt(f+), k2 = alpha = 1.1 f+, f+ the bound of the unknown acceleration),
+with eps -> 0 the sign function; the linear terms l1, l2 add a Luenberger part.
+f_nom are the accelerations of eq. (1) with the nominal (case A) parameters and the
+gyroscopic Omega of the commanded rotor speeds (unmix of the commanded U).
+Integrated with forward Euler at the graph step (one update per measurement).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quad_plant.dynamics import accelerations
+from quad_plant.mixing import gyro_speed, unmix
+from quad_plant.params import vehicle_params
+
+from .base import Observer
+
+
+def _gains(config, key):
+    values = [float(v) for v in config[key]]
+    if len(values) != 6 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise ValueError(f'smo.{key} must be 6 non-negative numbers, got {config[key]!r}')
+    return values
+
+
+class SlidingModeObserver(Observer):
+    def __init__(self, config: dict, dt: float):
+        super().__init__(config, dt)
+        self.model = vehicle_params(config['vehicle'])
+        self.l1 = _gains(config, 'l1')
+        self.l2 = _gains(config, 'l2')
+        self.k1 = _gains(config, 'k1')
+        self.k2 = _gains(config, 'k2')
+        self.eps = _gains(config, 'boundary_layer')
+        if any(e <= 0 for e in self.eps):
+            raise ValueError('smo.boundary_layer must be positive')
+        self.x = [0.0] * 12
+
+    def _reset(self, y0, u0):
+        self.x = [0.0] * 12
+        for i in range(6):
+            self.x[2 * i] = float(y0[i])
+
+    def _step(self, y, u_prev, dt):
+        x = self.x
+        gyro = gyro_speed(unmix(u_prev, self.model))
+        acc = accelerations(x, u_prev[0], u_prev[1], u_prev[2], u_prev[3], gyro, self.model)
+        new = list(x)
+        for i in range(6):
+            e = float(y[i]) - x[2 * i]
+            if i == 5:                               # psi: wrap the output error
+                e = math.atan2(math.sin(e), math.cos(e))
+            v = e / self.eps[i]
+            s = 1.0 if v >= 1.0 else (-1.0 if v <= -1.0 else v)
+            new[2 * i] = x[2 * i] + dt * (x[2 * i + 1] + self.l1[i] * e
+                                          + self.k1[i] * math.sqrt(abs(e)) * s)
+            new[2 * i + 1] = x[2 * i + 1] + dt * (acc[i] + self.l2[i] * e + self.k2[i] * s)
+        self.x = new
+        return np.array(new)

@@ -1,0 +1,229 @@
+"""The plant node: publishes step k, waits for the graph (lockstep) or the wall clock
+(realtime), applies the rotor command and integrates to k+1. Core: quad_plant.plant.Plant.
+
+Lockstep barrier for stepping past k: rotor_cmd stamped t_k, every registered observer's
+estimate stamped t_k, and the recorder's progress >= k - recorder_window_steps. A
+participant silent for `run.timeout_s` (wall) is dropped from the barrier (event `timeout`);
+a missing rotor command is then held (zero-order hold).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from std_msgs.msg import Int64, String
+
+from quad_msgs_py import convert as C
+from quad_msgs_py import topics as T
+from quad_msgs_py.graph import RECORDER, nodes_that_announce
+from quad_msgs_py.matching import StampMatcher
+from quad_msgs_py.qos import qos_for
+from quad_msgs_py.quadnode import QuadNode, load_run_config, spin
+
+from .params import initial_rotor_speeds
+from .plant import Plant, steps_for
+
+CONTROLLER_KEY = 'rotor_cmd'
+
+
+class PlantNode(QuadNode):
+    def __init__(self, config: dict):
+        super().__init__('plant', config)
+        run = config['run']
+        self.core = Plant(config)
+        self.lockstep = run['mode'] == 'lockstep'
+        self.n_steps = steps_for(run['duration_s'], self.rate_hz, 'run.duration_s')
+        self.timeout_s = float(run['timeout_s'])
+        self.startup_timeout_s = float(run['startup_timeout_s'])
+        self.window = int(run['recorder_window_steps'])
+        self.noise_variance = self.core.noise_variance
+
+        self.pub_clock = self.publisher(T.CLOCK)
+        self.pub_truth = self.publisher(T.TRUTH)
+        self.pub_measurement = self.publisher(T.MEASUREMENT)
+        self.pub_wind = self.publisher(T.WIND)
+        self.pub_rotors = self.publisher(T.ROTOR_SPEEDS)
+        self.pub_end = self.publisher(T.SYNC_END, String)
+
+        self.commands = StampMatcher(capacity=4 * self.window + 16)
+        self.subscription(T.ROTOR_CMD, self.on_rotor_cmd)
+        # The barrier only needs the estimates' stamps: raw subscriptions, no deserialisation.
+        self.waiting_for = set(self.observer_names)        # observers in the barrier
+        self.observer_step = {name: -1 for name in self.observer_names}
+        for name in self.observer_names:
+            self.subscription(T.estimate_topic(name),
+                              lambda data, n=name: self.on_estimate(n, data), raw=True)
+        self.recorder_step = -1
+        self.recorder_in_barrier = True
+        self.controller_in_barrier = True
+        self.create_subscription(Int64, T.SYNC_PROGRESS, self.on_progress, qos_for(T.SYNC_PROGRESS))
+        self.announced: set[str] = set()
+        self.expected = nodes_that_announce(self.plan)
+        self.create_subscription(String, T.SYNC_READY, self.on_ready_msg, qos_for(T.SYNC_READY))
+
+        hover = initial_rotor_speeds(config)
+        self.last_cmd = hover
+        self.sample = self.core.reset(hover)
+        self.k = -1                 # last published step
+        self.started = False
+        self.ended = False
+        self.wait_started = time.monotonic()
+        self.created = time.monotonic()
+        self.late_commands = 0
+        self.timeouts = 0
+        self.start_handshake()
+        self.create_timer(0.05, self.on_watchdog)
+        self.realtime_timer = None
+
+    # -- inputs ---------------------------------------------------------------------------
+    def on_rotor_cmd(self, msg):
+        stamp = C.header_ns(msg)
+        try:
+            cmd = C.joint_state_to_rotors(msg)
+        except C.MessageError as exc:
+            self.event('bad_input', f'rotor_cmd at {stamp} ns rejected ({exc}); holding the '
+                       'last command', stamp)
+            cmd = self.last_cmd
+        if not self.commands.put(CONTROLLER_KEY, stamp, cmd):
+            self.event('duplicate', f'second rotor_cmd stamped {stamp} ns ignored', stamp)
+            return
+        self.try_advance()
+
+    def on_estimate(self, name: str, data: bytes):
+        try:
+            step = self.step_of(C.raw_stamp_ns(data))
+        except C.MessageError as exc:
+            self.event('bad_input', f'estimate of {name}: {exc}')
+            return
+        if step > self.observer_step[name]:
+            self.observer_step[name] = step
+        self.try_advance()
+
+    def on_progress(self, msg):
+        if msg.data > self.recorder_step:
+            self.recorder_step = int(msg.data)
+            self.try_advance()
+
+    def on_ready_msg(self, msg):
+        self.announced.add(msg.data)
+
+    # -- stepping -------------------------------------------------------------------------
+    def missing(self) -> list[str]:
+        """Barrier participants that have not delivered what step self.k needs."""
+        k = self.k
+        stamp = C.stamp_ns(k, self.rate_hz)
+        out = []
+        if self.controller_in_barrier and not self.commands.has(CONTROLLER_KEY, stamp):
+            out.append('controller')
+        out += [n for n in self.waiting_for if self.observer_step[n] < k]
+        if self.recorder_in_barrier and self.recorder_step < k - self.window:
+            out.append(RECORDER)
+        return out
+
+    def try_advance(self):
+        if not self.started or self.ended or not self.lockstep:
+            return
+        while not self.ended and not self.missing():
+            self.advance()
+
+    def advance(self):
+        """Apply rotor_cmd_k (or hold the last one) and publish step k+1."""
+        stamp = C.stamp_ns(self.k, self.rate_hz)
+        cmd = self.commands.get(CONTROLLER_KEY, stamp)
+        if cmd is None:
+            self.late_commands += 1
+            cmd = self.last_cmd
+        self.commands.discard_before(stamp)
+        self.last_cmd = cmd
+        if self.k >= self.n_steps - 1:
+            self.end('completed', '')
+            return
+        sample = self.core.step(cmd)
+        if sample.violation:
+            self.event('diverged', f'step {self.k + 1}: {sample.violation}',
+                       C.stamp_ns(self.k + 1, self.rate_hz))
+            self.end('diverged', sample.violation)
+            return
+        self.sample = sample
+        self.publish_step()
+
+    def publish_step(self):
+        s = self.sample
+        self.k = s.k
+        stamp = C.stamp_ns(s.k, self.rate_hz)
+        self._last_stamp_ns = stamp
+        self.pub_truth.publish(C.state_to_odometry(s.state, stamp))
+        self.pub_measurement.publish(C.measurement_to_msg(s.measurement, stamp, self.noise_variance))
+        self.pub_wind.publish(C.wind_to_msg(s.wind, stamp))
+        self.pub_rotors.publish(C.rotors_to_joint_state(s.rotor_speeds, s.thrusts, stamp))
+        self.pub_clock.publish(C.clock_msg(stamp))
+        self.wait_started = time.monotonic()
+        if s.k % int(round(self.rate_hz)) == 0:
+            self.health(stamp, {'step': s.k, 'late_commands': self.late_commands,
+                                'timeouts': self.timeouts,
+                                'waiting_for': len(self.waiting_for)})
+
+    def end(self, outcome: str, reason: str):
+        self.ended = True
+        self.pub_end.publish(String(data=json.dumps(
+            {'last_step': self.k, 'outcome': outcome, 'reason': reason,
+             'late_commands': self.late_commands, 'timeouts': self.timeouts})))
+        self.get_logger().info(f'flight ended at step {self.k}: {outcome} {reason}')
+
+    def on_ready(self):
+        """Own publishers matched; step 0 waits for every node's announcement (watchdog)."""
+
+    def on_watchdog(self):
+        now = time.monotonic()
+        if not self.started:
+            if self._ready_sent and self.expected <= self.announced | {'plant'}:
+                self.start()
+            elif now - self.created > self.startup_timeout_s:
+                missing = sorted(self.expected - self.announced - {'plant'})
+                self.event('timeout', f'startup: nodes not ready after {self.startup_timeout_s}'
+                           f' s: {missing}; unmatched publishers: {self.unmatched()}', 0)
+                self.end('aborted', f'startup timeout waiting for {missing}')
+            return
+        if self.ended or not self.lockstep:
+            return
+        if now - self.wait_started > self.timeout_s:
+            for who in self.missing():
+                self.timeouts += 1
+                self.event('timeout', f'{who} silent for {self.timeout_s} s at step {self.k}; '
+                           'no longer waiting for it', C.stamp_ns(self.k, self.rate_hz))
+                if who == 'controller':
+                    self.controller_in_barrier = False
+                elif who == RECORDER:
+                    self.recorder_in_barrier = False
+                else:
+                    self.waiting_for.discard(who)
+            self.wait_started = now
+            self.try_advance()
+
+    def start(self):
+        self.started = True
+        self.get_logger().info(f'all {len(self.expected)} nodes ready: step 0 '
+                               f'({self.config["run"]["mode"]})')
+        self.publish_step()
+        if self.lockstep:
+            self.try_advance()
+        else:
+            self.realtime_timer = self.create_timer(1.0 / self.rate_hz, self.on_realtime_tick)
+
+    def on_realtime_tick(self):
+        """Realtime: step on the wall clock; a late command is held and counted, not awaited."""
+        if not self.ended:
+            self.advance()
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description='quadsitl plant node')
+    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
+    args, ros_args = parser.parse_known_args(argv)
+    config = load_run_config(args.config)
+    spin(lambda: PlantNode(config), ros_args)
+
+
+if __name__ == '__main__':
+    main()
