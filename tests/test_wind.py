@@ -1,10 +1,11 @@
 """Tests of the Dryden gust generator (quad_plant.wind), following dryden.md.
 
-Statistical tests compare estimates against the MIL-F-8785C theory with a tolerance of
-4 standard errors of the estimator, computed here from the theoretical autocorrelation
-(Isserlis/Bartlett formulas for a zero-mean Gaussian process) or, for Welch band averages,
-from the scatter over independent blocks.  A correct generator fails any single check with
-probability of order 1e-4; the seeds are fixed and were not chosen to pass.
+Statistical tests compare estimates against the MIL-F-8785C theory (written out below,
+independently of the module) with a tolerance of 4 standard errors of the estimator,
+computed from the theoretical autocorrelation (Isserlis/Bartlett formulas for a zero-mean
+Gaussian process) or, for Welch band averages, from the scatter over independent blocks.
+A correct generator fails a single check with probability about 6e-5 (4e-4 for the Welch
+bands, whose SE is estimated); the seeds are fixed and were not chosen to pass.
 
 Case: light turbulence, W20 = 15 kt, h = 10 m, advected at V = W20 (project defaults).
 """
@@ -281,15 +282,17 @@ def test_sample_autocorrelation_matches_theory():
 def test_welch_psd_matches_theory_in_bands(dt, seed):
     """One-sided Welch PSD per Hz vs 2 pi |H(j 2 pi f)|^2, band-averaged.
 
-    16 consecutive blocks of 2621 s (300 u-correlation times) each give a Welch estimate
-    (327.68 s Hann segments, 50 % overlap); the standard error of each band average is the
-    scatter over blocks / sqrt(16).  Bands stop at 1.5 Hz, where holding the driving noise
-    over dt (a factor sinc^2(pi f dt) >= 0.997 at dt = 0.02 s) is negligible against the
-    tolerance, and start at >= 3 frequency bins, clear of the window's DC leakage.
+    32 consecutive blocks of 1310.72 s (150 u-correlation times) each give a Welch estimate
+    (327.68 s Hann segments, 50 % overlap, df = 0.003 Hz); the standard error of each band
+    average is the scatter over blocks / sqrt(32) (a t statistic with 31 degrees of
+    freedom: P(|t| > 4) = 4e-4 per check).  Bands start at >= 3 bins, clear of the window's
+    DC leakage, and stop at 1.5 Hz, where the sampled sequence's PSD is within
+    (2 pi f dt)^2 / 12 = 0.3 % (dt = 0.02 s) of the continuous one, a small fraction of
+    the tolerance (about 1.7 % in the top band).
     """
     gust = make_gust(dt, seed)
-    blocks = 16
-    block_n = round(2621.44 / dt)
+    blocks = 32
+    block_n = round(1310.72 / dt)
     nperseg = round(327.68 / dt)
     bands = [(0.01, 0.03), (0.03, 0.1), (0.1, 0.3), (0.3, 1.0), (1.0, 1.5)]
     estimates = np.empty((blocks, 3, len(bands)))

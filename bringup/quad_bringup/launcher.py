@@ -224,6 +224,8 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
             if state['progress'] > last_progress:
                 if first_progress_wall is None:
                     first_progress_wall = now
+                    write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True,
+                                     topics=introspect(monitor, cfg))
                 last_progress = state['progress']
                 last_advance_wall = now
                 progress.update((last_progress + 1) / rate)
@@ -271,7 +273,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
                        exit_codes=exit_codes, recovered=recovered)
     if score:
         from .score import write_run_scores
-        write_run_scores(out_dir, bag_dir, launcher_outcome=outcome, launcher_reason=reason)
+        write_run_scores(out_dir, bag_dir)
     return result
 
 
@@ -286,10 +288,25 @@ def recover_bag(bag_dir: Path) -> dict | None:
     return recover(raw_dir / raws[0].name, bag_dir)
 
 
-def write_graph_json(out_dir: Path, run_id: str, domain_id: int, processes, live: bool):
+def introspect(node, cfg: dict) -> dict:
+    """Who publishes and subscribes each graph topic, as DDS discovery sees it."""
+    topics = {}
+    for topic, _ in T.recorded_topics(active_observers(cfg)):
+        topics[topic] = {
+            'publishers': sorted(i.node_name for i in node.get_publishers_info_by_topic(topic)),
+            'subscribers': sorted(i.node_name for i in node.get_subscriptions_info_by_topic(topic)),
+        }
+    return topics
+
+
+def write_graph_json(out_dir: Path, run_id: str, domain_id: int, processes, live: bool,
+                     topics: dict | None = None):
+    path = out_dir / 'graph.json'
+    previous = json.loads(path.read_text()) if path.exists() else {}
     graph = {'run_id': run_id, 'domain_id': domain_id, 'launcher_pid': os.getpid(),
              'live': live, 'nodes': {p.name: {'pid': p.pid, 'argv': p.argv,
-                                              'log': str(p.log_path)} for p in processes}}
+                                              'log': str(p.log_path)} for p in processes},
+             'topics': topics if topics is not None else previous.get('topics', {})}
     tmp = out_dir / 'graph.json.tmp'
     tmp.write_text(json.dumps(graph, indent=1))
     tmp.replace(out_dir / 'graph.json')

@@ -73,8 +73,7 @@ class FlightData:
         if bad:
             self.problems.append(f'{bad} messages could not be decoded and were skipped')
         if not self.truth:
-            raise ScoreError(f'{bag_path}: no /quad/truth messages: nothing to score against'
-                             + (f' ({"; ".join(self.problems)})' if self.problems else ''))
+            self.problems.append('no /quad/truth messages: nothing to score against')
 
     def _add(self, topic, msg, log_time):
         if topic == T.TRUTH:
@@ -143,7 +142,7 @@ def score_flight(data: FlightData, window=None) -> dict:
         mse['measurement'] = meas
 
     stamps = np.array(sorted(data.truth), dtype=np.int64)
-    t_end = float(stamps[-1] / 1e9)
+    t_end = float(stamps[-1] / 1e9) if len(stamps) else 0.0
     tracking = {}
     ref_stamps = np.array(sorted(set(data.truth) & set(data.reference)), dtype=np.int64)
     t0 = TRACKING_WINDOW_START_S if window is None else window[0]
@@ -200,7 +199,7 @@ def format_table(score: dict) -> str:
     head = f"MSE, case {score.get('case')}, seed {score.get('seed')} ({score['outcome']})"
     lines = [head, '', '| state | ' + ' | '.join(columns) + ' |',
              '|---|' + '---|' * len(columns)]
-    for state in MEASURED_NAMES:
+    for state in MEASURED_NAMES if columns else ():
         unit = 'rad^2' if state in ANGLE_NAMES else 'm^2'
         cells = [f"{score['mse'][c][state]:.3e}" for c in columns]
         lines.append(f'| {state} ({unit}) | ' + ' | '.join(cells) + ' |')
@@ -225,7 +224,7 @@ def format_csv(score: dict) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def write_run_scores(out_dir, bag_dir, launcher_outcome=None, launcher_reason=None) -> dict:
+def write_run_scores(out_dir, bag_dir) -> dict:
     """score.json and table.md of a run folder."""
     out_dir = Path(out_dir)
     score = score_bag(bag_dir)

@@ -37,9 +37,10 @@ def graph_plan(observers: list[str], feedback: str) -> dict[str, dict[str, set[s
         LAUNCHER: {'pub': set(), 'sub': {T.SYNC_PROGRESS, T.SYNC_END}},
     }
     for name in observers:
-        source = T.TRUTH if name == T.ORACLE_NAME else T.MEASUREMENT
+        # The oracle is fed the truth alone; every other observer y and u, never the truth.
+        inputs = {T.TRUTH} if name == T.ORACLE_NAME else {T.MEASUREMENT, T.CONTROL}
         plan[name] = {'pub': {T.estimate_topic(name), T.DIAGNOSTICS, T.SYNC_READY},
-                      'sub': {source, T.CONTROL}}
+                      'sub': inputs}
     return plan
 
 

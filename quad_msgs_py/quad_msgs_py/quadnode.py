@@ -105,13 +105,22 @@ class QuadNode(Node):
         """Last words before the node is destroyed (override)."""
 
 
+def make_executor():
+    """rclpy's EventsExecutor (2-3x less overhead per callback, driven with spin_once as the
+    notes measured), or the SingleThreadedExecutor with QUAD_EXECUTOR=single."""
+    if os.environ.get('QUAD_EXECUTOR', 'events') == 'single':
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
 def spin(node_factory, argv=None):
     """Create the node and spin it until it finishes or SIGINT/SIGTERM; clean up always."""
     rclpy.init(args=argv)
     node = None
     try:
         node = node_factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not node.finished:
             executor.spin_once(timeout_sec=0.05)

@@ -153,8 +153,9 @@ class PlantNode(QuadNode):
         self.k = s.k
         stamp = C.stamp_ns(s.k, self.rate_hz)
         self._last_stamp_ns = stamp
-        self.pub_truth.publish(C.state_to_odometry(s.state, stamp))
+        # The measurement is on the critical path of the step: first.
         self.pub_measurement.publish(C.measurement_to_msg(s.measurement, stamp, self.noise_variance))
+        self.pub_truth.publish(C.state_to_odometry(s.state, stamp))
         self.pub_wind.publish(C.wind_to_msg(s.wind, stamp))
         self.pub_rotors.publish(C.rotors_to_joint_state(s.rotor_speeds, s.thrusts, stamp))
         self.pub_clock.publish(C.clock_msg(stamp))
@@ -175,6 +176,8 @@ class PlantNode(QuadNode):
         """Own publishers matched; step 0 waits for every node's announcement (watchdog)."""
 
     def on_watchdog(self):
+        if self.ended:
+            return
         now = time.monotonic()
         if not self.started:
             if self._ready_sent and self.expected <= self.announced | {'plant'}:
@@ -185,7 +188,7 @@ class PlantNode(QuadNode):
                            f' s: {missing}; unmatched publishers: {self.unmatched()}', 0)
                 self.end('aborted', f'startup timeout waiting for {missing}')
             return
-        if self.ended or not self.lockstep:
+        if not self.lockstep:
             return
         if now - self.wait_started > self.timeout_s:
             for who in self.missing():

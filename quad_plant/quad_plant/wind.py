@@ -3,11 +3,12 @@
 Sources and conventions (see also ``/work/shared/notes/dryden.md``):
 
 * Spectra, forming filters and low-altitude scale lengths / intensities: MIL-F-8785C,
-  "Flying Qualities of Piloted Airplanes" (1980), section 3.7 (Dryden form), as
-  implemented by the Simulink "Dryden Wind Turbulence Model (Continuous)" block that the
-  paper (Akhtar et al. 2024, Section IV) used.  The MIL-HDBK-1797 variant (different v/w
-  filter, L_u = 2 L_v, 2 L_w = h) is *not* used here; mixing the two doubles a scale
-  length silently.
+  "Flying Qualities of Piloted Airplanes" (1980), section 3.7 (atmospheric disturbances,
+  Dryden form), the specification option of Simulink's Dryden turbulence blocks, whose
+  defaults the project follows for the paper's "Dryden wind gust model [47]" (Akhtar et
+  al. 2024, Section IV; the paper names no implementation).  The MIL-HDBK-1797 variant
+  (different v/w filter, L_u = 2 L_v, 2 L_w = h) is *not* used here; mixing the two
+  doubles a scale length silently.
 * Frozen turbulence (Taylor): the spatial field is advected past the vehicle at the
   airspeed V, so the temporal frequency is omega = V * Omega and the time constant of
   each axis is tau = L / V.
@@ -36,11 +37,14 @@ Sources and conventions (see also ``/work/shared/notes/dryden.md``):
       v, w: H(z)   = K [(1 - q - (1 - c) x q) z^-1 + q (q - 1 + (1 - c) x) z^-2]
                        / (1 - 2 q z^-1 + q^2 z^-2)
 
-  with K the DC gain of the continuous filter.  The discrete sequence therefore has
-  exactly the continuous process's statistics *for a held input*: its spectrum is the
-  continuous one times sinc^2(pi f dt) (plus aliases), its variance is sigma^2 (1 - O(x^2))
-  (for u exactly sigma^2 * 2 tanh(x/2) / x); at 200 Hz and the light-turbulence defaults
-  the variance deficit is below 1e-6 (``stationary_variance`` gives the exact value).
+  with K the DC gain of the continuous filter.  The discrete sequence is exactly the
+  continuous filter's output, sampled, for the *held* input; compared with the ideal
+  continuous process its variance is sigma^2 (1 - O(x^2)) (for u exactly
+  sigma^2 * 2 tanh(x/2) / x; ``stationary_variance`` gives the exact value, below 1e-6 off
+  at 200 Hz with the light-turbulence defaults) and its PSD at f << 1/dt is higher by about
+  (2 pi f dt)^2 / 12 (0.02 % at 1.5 Hz and 200 Hz).  The exact AR(1) form of dryden.md
+  (noise gain sigma sqrt(1 - q^2)) would make the u variance exact as well; the ZOH form
+  is used for all three axes so that they follow one rule.
 
 Frames: the gust components u (along the mean wind, i.e. positive *downwind*), v
 (lateral) and w (vertical, positive *up*) form a right-handed frame with v = w x u, i.e. v
@@ -191,7 +195,7 @@ def _zoh_first_order(x: float) -> _ZohModel:
 def _zoh_dryden_lateral(x: float) -> _ZohModel:
     """ZOH model of (1 + sqrt(3) tau s) / (1 + tau s)^2, x = dt / tau.
 
-    Cascade realisation (time in units of tau): x2' = (w - x2) / tau, x1' = (x2 - x1) / tau,
+    Cascade realisation: x2' = (w - x2) / tau, x1' = (x2 - x1) / tau,
     y = (1 - sqrt 3) x1 + sqrt 3 x2, i.e. y = [(1 - c)/(1 + tau s)^2 + c/(1 + tau s)] w.
     Exactly, with q = e^-x: Ad = q [[1, x], [0, 1]], Bd = [1 - q (1 + x), 1 - q]^T, and
     H(z) = [(1 - q - (1 - c) x q) z^-1 + q (q - 1 + (1 - c) x) z^-2] / (1 - q z^-1)^2,
@@ -224,7 +228,9 @@ class DrydenGust:
 
     Each axis is computed as sigma * y, where y is the unit-intensity filter output in
     transposed direct form II (the form ``scipy.signal.lfilter`` uses), so the scalar
-    ``step()`` and the vectorised ``sample()`` perform the same floating-point operations.
+    ``step()`` and the vectorised ``sample()`` perform the same floating-point operations
+    (bit-identical results rely on lfilter's inner loop, y = z0 + b0 x,
+    z0 = z1 + x b1 - y a1, z1 = x b2 - y a2; a test checks it against the installed scipy).
     See the module docstring for the equations and the frame/azimuth convention.
     """
 
@@ -247,10 +253,10 @@ class DrydenGust:
         if not math.isfinite(azimuth_rad):
             raise ValueError(f'azimuth_rad must be finite, got {azimuth_rad!r}')
 
-        self.params = params
-        self.airspeed_mps = airspeed_mps
-        self.dt = dt
-        self.azimuth_rad = azimuth_rad
+        self._params = params
+        self._airspeed_mps = airspeed_mps
+        self._dt = dt
+        self._azimuth_rad = azimuth_rad
         self._rng = rng
 
         self._sigma = params.sigma
@@ -271,7 +277,7 @@ class DrydenGust:
             gain = self._dc_gain[index] * noise_gain
             self._filters.append((model.b * gain, model.a))
             # Stationary covariance of the well-conditioned state: P = Ad P Ad' + g^2 Bd Bd'.
-            # (Solving it for the lfilter state directly loses ~eps/x^3 of accuracy.)
+            # (Solved for the lfilter state directly it loses accuracy like eps / x^3.)
             P = solve_discrete_lyapunov(model.Ad, gain ** 2 * (model.Bd @ model.Bd.T))
             P = 0.5 * (P + P.T)
             eigenvalues, eigenvectors = np.linalg.eigh(P)
@@ -297,7 +303,7 @@ class DrydenGust:
 
     # -- state ----------------------------------------------------------------------------
     def reset(self) -> None:
-        """Redraw the filter states from their stationary distribution (uses the rng)."""
+        """Redraw the filter states from their stationary distribution (5 normals from rng)."""
         draws = self._rng.standard_normal(5)
         self._z_u = float((self._state_factor[0] @ draws[0:1])[0])
         zv = self._state_factor[1] @ draws[1:3]
@@ -350,6 +356,26 @@ class DrydenGust:
         return out
 
     # -- description ----------------------------------------------------------------------
+    @property
+    def params(self) -> DrydenParams:
+        """The Dryden parameters the filters were built from."""
+        return self._params
+
+    @property
+    def airspeed_mps(self) -> float:
+        """Advection speed V of the frozen turbulence field, m/s."""
+        return self._airspeed_mps
+
+    @property
+    def dt(self) -> float:
+        """Time step of step(), s."""
+        return self._dt
+
+    @property
+    def azimuth_rad(self) -> float:
+        """Direction the mean wind blows FROM, clockwise from north, rad."""
+        return self._azimuth_rad
+
     @property
     def sigma(self) -> np.ndarray:
         """rms intensities (sigma_u, sigma_v, sigma_w), m/s."""

@@ -54,9 +54,9 @@ class ControllerNode(QuadNode):
         self.last_estimate = x_hat
         self._last_stamp_ns = stamp
         out = self.core.step(k / self.rate_hz, x_hat)
-        self.pub_control.publish(C.control_to_wrench(out.U, stamp))
         self.pub_rotor_cmd.publish(C.rotors_to_joint_state(
             out.rotor_cmd, rotor_thrusts(out.rotor_cmd, self.core.model), stamp))
+        self.pub_control.publish(C.control_to_wrench(out.U, stamp))
         self.pub_reference.publish(C.state_to_odometry(out.reference, stamp))
         self.next_step = k + 1
         if k % int(round(self.rate_hz)) == 0:

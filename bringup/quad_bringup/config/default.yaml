@@ -34,7 +34,7 @@ vehicle:
 
 plant:
   ros__parameters:
-    substeps: 4                 # RK4 substeps per graph step
+    substeps: 2                 # RK4 substeps per graph step (2.5 ms at 200 Hz)
     # Actuator e^{-Ts}/(beta s + 1) per rotor speed. The paper's T = 0.25 s does not fly with
     # Table 3 gains (see README); default T = 0.025 s (a plausible decimal slip), config
     # `paper-literal` keeps 0.25 s. beta is not given in the paper.

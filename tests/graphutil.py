@@ -1,0 +1,81 @@
+"""Helpers for tests that fly the real node graph (separate processes, real DDS)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HANG_WATCHDOG_S = 600      # generous: a hang fails the test, speed is never asserted
+
+
+def quad(*args, timeout=HANG_WATCHDOG_S, check=True) -> subprocess.CompletedProcess:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.run([sys.executable, '-m', 'quad_bringup.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, env=env)
+    if check and proc.returncode not in (0, 3, 4):
+        raise AssertionError(f'quad {" ".join(map(str, args))} exited {proc.returncode}\n'
+                             f'stdout:\n{proc.stdout}\nstderr:\n{proc.stderr[-4000:]}')
+    return proc
+
+
+def fly(out: Path, *args, **kw) -> dict:
+    proc = quad('fly', '--quiet', '--out', out, *args, **kw)
+    score = json.loads((Path(out) / 'score.json').read_text())
+    return {'proc': proc, 'score': score, 'out': Path(out)}
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:                                  # a zombie is dead for our purposes
+        state = Path(f'/proc/{pid}/stat').read_text().split(')')[-1].split()[0]
+        return state != 'Z'
+    except OSError:
+        return False
+
+
+def leftover_pids(out: Path, wait_s: float = 5.0) -> list[int]:
+    graph = json.loads((Path(out) / 'graph.json').read_text())
+    pids = [n['pid'] for n in graph['nodes'].values()]
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        alive = [p for p in pids if pid_alive(p)]
+        if not alive:
+            return []
+        time.sleep(0.1)
+    return alive
+
+
+def read_bag_rosbags(bag_dir: Path):
+    """{topic: [(log_time, msg)]} and {topic: msgtype} decoded by the independent reader."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out, types = {}, {}
+    with Reader(bag_dir) as reader:
+        for conn in reader.connections:
+            types[conn.topic] = conn.msgtype
+        for conn, timestamp, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((timestamp, store.deserialize_cdr(raw, conn.msgtype)))
+    return out, types
+
+
+def series(msgs, fields):
+    return np.array([[f(m) for f in fields] for _, m in msgs])
+
+
+def odom_position(m):
+    p = m.pose.pose.position
+    return p.x, p.y, p.z
+
+
+def tilt_of(m) -> float:
+    q = m.pose.pose.orientation
+    return float(np.arccos(np.clip(1.0 - 2.0 * (q.x ** 2 + q.y ** 2), -1.0, 1.0)))

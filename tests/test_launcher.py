@@ -1,0 +1,100 @@
+"""Launcher behaviour on real node processes: signals, realtime mode, the paper's literal
+actuator delay, bad input; plus the workspace building with a stock colcon."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from graphutil import HANG_WATCHDOG_S, fly, leftover_pids, quad, read_bag_rosbags
+
+from quad_msgs_py import topics as T
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_sigterm_mid_flight_leaves_no_process_and_a_readable_bag(tmp_path):
+    out = tmp_path / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
+                             '--duration', '60', '--out', str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    graph = out / 'graph.json'
+    while time.monotonic() < deadline:           # wait until the flight is under way
+        if graph.exists() and json.loads(graph.read_text()).get('topics'):
+            break
+        time.sleep(0.2)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
+    assert proc.returncode == 4, err[-3000:]       # aborted
+    assert leftover_pids(out) == []
+    score = json.loads((out / 'score.json').read_text())
+    assert score['outcome'] == 'aborted'
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    assert 0 < len(msgs[T.TRUTH]) < 60 * 200
+
+
+def test_realtime_flight_counts_late_commands(tmp_path):
+    run = fly(tmp_path / 'rt', '--realtime', '--duration', '5')
+    score = run['score']
+    assert score['outcome'] == 'completed', score
+    assert score['steps'] == 1000
+    assert 'late commands' in run['proc'].stderr or 'late_commands' in run['proc'].stderr \
+        or 'late' in (run['out'] / 'logs' / 'plant.log').read_text()
+
+
+def test_paper_literal_delay_ends_with_a_clear_outcome(tmp_path):
+    run = fly(tmp_path / 'literal', '--config', 'paper-literal')
+    score = run['score']
+    assert score['outcome'] in ('completed', 'diverged')
+    if score['outcome'] == 'diverged':
+        assert any(e['kind'] == 'diverged' and 'exceeds' in e['detail'] for e in score['events'])
+        assert run['proc'].returncode == 3
+
+
+def test_bad_configuration_is_a_clear_error(tmp_path):
+    proc = quad('fly', '--set', 'plant.actuator.delay_s=0.0123', '--out', tmp_path / 'x',
+                check=False)
+    assert proc.returncode == 2
+    assert 'plant.actuator.delay_s' in proc.stderr and 'whole number of steps' in proc.stderr
+    proc = quad('fly', '--set', 'plant.actuatr.delay_s=0.1', '--out', tmp_path / 'y', check=False)
+    assert proc.returncode == 2 and "unknown configuration key 'plant.actuatr'" in proc.stderr
+    proc = quad('fly', '--observers', 'Bad-Name', '--out', tmp_path / 'z', check=False)
+    assert proc.returncode == 2 and 'invalid observer name' in proc.stderr
+    assert not (tmp_path / 'x').exists()
+
+
+def test_config_show_prints_the_resolved_parameter_file():
+    import yaml
+    proc = quad('config', 'show', '--case', 'C', '--set', 'plant.actuator.delay_s=0.05')
+    cfg = yaml.safe_load(proc.stdout)
+    assert cfg['run']['ros__parameters']['case'] == 'C'
+    assert cfg['plant']['ros__parameters']['actuator']['delay_s'] == 0.05
+    assert cfg['controller']['ros__parameters']['kp'][2] == 5.25      # Table 3, k_pz5
+
+
+@pytest.mark.skipif(shutil.which('colcon') is None, reason='colcon not in this environment')
+def test_colcon_lists_and_builds_every_package(tmp_path):
+    ws = ROOT / 'ros2_ws'
+    listed = subprocess.run(['colcon', 'list', '--names-only', '--base-paths', str(ws / 'src')],
+                            capture_output=True, text=True, check=True).stdout.split()
+    assert sorted(listed) == ['quad_bringup', 'quad_msgs_py', 'quad_observers', 'quad_plant',
+                              'quad_smc']
+    build = subprocess.run(
+        ['colcon', 'build', '--base-paths', str(ws / 'src'), '--build-base', str(tmp_path / 'build'),
+         '--install-base', str(tmp_path / 'install'), '--event-handlers', 'console_direct-'],
+        capture_output=True, text=True, cwd=tmp_path, timeout=HANG_WATCHDOG_S)
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    for name in listed:
+        assert (tmp_path / 'install' / name / 'share' / name / 'package.xml').exists()
+        marker = tmp_path / 'install' / name / 'share' / 'ament_index' / 'resource_index' / 'packages' / name
+        assert marker.exists()
