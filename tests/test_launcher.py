@@ -48,8 +48,10 @@ def test_realtime_flight_counts_late_commands(tmp_path):
     score = run['score']
     assert score['outcome'] == 'completed', score
     assert score['steps'] == 1000
-    assert 'late commands' in run['proc'].stderr or 'late_commands' in run['proc'].stderr \
-        or 'late' in (run['out'] / 'logs' / 'plant.log').read_text()
+    import re
+    late = re.search(r'late commands \(held\): (\d+)', run['proc'].stderr)
+    assert late is not None, run['proc'].stderr
+    assert 0 <= int(late.group(1)) < 1000
 
 
 def test_paper_literal_delay_ends_with_a_clear_outcome(tmp_path):

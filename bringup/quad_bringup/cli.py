@@ -55,6 +55,9 @@ def cmd_fly(args) -> int:
     print(f'outcome: {result.outcome}{(" (" + result.reason + ")") if result.reason else ""}; '
           f'{result.sim_s:.2f} sim s in {result.wall_s:.2f} wall s (real-time factor '
           f'{result.real_time_factor:.2f}); run folder {out}', file=sys.stderr)
+    if run['mode'] == 'realtime':
+        print(f"late commands (held): {result.end_info.get('late_commands', 'unknown')}",
+              file=sys.stderr)
     return EXIT_OUTCOME.get(result.outcome, 4)
 
 

@@ -95,13 +95,32 @@ def _overlay(base: dict, overlay: dict, where: str, strict: bool) -> None:
             continue
         current = base[key]
         if isinstance(current, dict) and isinstance(value, dict):
-            # Case tables may gain new cases; everything else must exist in the default.
-            _overlay(current, value, path, strict=strict and key != 'cases')
+            if key == 'cases' and strict:
+                _overlay_cases(current, value, path)
+            else:
+                _overlay(current, value, path, strict=strict)
         elif not _same_kind(current, value):
             raise ConfigError(f'{path}: expected {type(current).__name__} like '
                               f'{current!r}, got {value!r}')
         else:
             base[key] = copy.deepcopy(value)
+
+
+def _overlay_cases(cases: dict, overlay: dict, where: str) -> None:
+    """A case table may gain new cases, each complete; known cases keep their key set."""
+    fields = set(next(iter(cases.values())))
+    for name, body in overlay.items():
+        if not isinstance(body, dict):
+            raise ConfigError(f'{where}.{name} must be a mapping of {sorted(fields)}')
+        if name in cases:
+            _overlay(cases[name], body, f'{where}.{name}', strict=True)
+        else:
+            missing = fields - set(body)
+            if missing:
+                raise ConfigError(f'{where}.{name}: a new case needs every parameter; '
+                                  f'missing {sorted(missing)}')
+            _overlay(dict.fromkeys(fields, 0.0), body, f'{where}.{name}', strict=True)
+            cases[name] = dict(body)
 
 
 def _suggest(key, mapping) -> str:

@@ -95,23 +95,21 @@ class Plant:
             raise ValueError("plant.wind.injection must be 'acceleration' or 'drag'")
         w20 = float(wind['w20_kt']) * KT
         airspeed = float(wind['airspeed_mps']) or w20
-        self.gust = None
+        self._gust_args = None
         if self.wind_enabled:
-            self.gust = DrydenGust(low_altitude_turbulence(float(wind['altitude_m']), w20),
+            self._gust_args = dict(params=low_altitude_turbulence(float(wind['altitude_m']), w20),
                                    airspeed_mps=airspeed, dt=self.dt,
-                                   rng=random_stream(self.seed, 'wind'),
                                    azimuth_rad=math.radians(float(wind['azimuth_deg'])))
+        self.gust = None
 
         noise = plant_cfg['noise']
         self.noise_enabled = bool(noise['enabled'])
         self.noise_variance = np.asarray(noise['variance'], float)
         if self.noise_variance.shape != (6,) or np.any(self.noise_variance < 0):
             raise ValueError('plant.noise.variance must be 6 non-negative numbers')
+        self.hold_steps = hold_steps_for(float(noise['hold_s']), self.rate_hz) \
+            if self.noise_enabled else None
         self.noise = None
-        if self.noise_enabled:
-            self.noise = HeldGaussianNoise(self.noise_variance,
-                                           hold_steps_for(float(noise['hold_s']), self.rate_hz),
-                                           random_stream(self.seed, 'noise'))
         self.initial_cfg = plant_cfg['initial']
         self.envelope = plant_cfg['envelope']
         self.k = 0
@@ -122,7 +120,13 @@ class Plant:
     # -- public API -------------------------------------------------------------------
     def reset(self, initial_rotor_cmd) -> PlantSample:
         """Step 0: random x0, y0 (seeded), z0 on the ground, at rest, rotors at the command."""
+        # Every source restarts its own stream: reset() twice gives the same flight.
         rng = random_stream(self.seed, 'initial')
+        self.gust = (DrydenGust(rng=random_stream(self.seed, 'wind'), **self._gust_args)
+                     if self._gust_args else None)
+        self.noise = (HeldGaussianNoise(self.noise_variance, self.hold_steps,
+                                        random_stream(self.seed, 'noise'))
+                      if self.noise_enabled else None)
         h = float(self.initial_cfg['xy_halfwidth_m'])
         x0, y0 = rng.uniform(-h, h, size=2) if h > 0 else (0.0, 0.0)
         z0 = float(self.initial_cfg['z_m'])

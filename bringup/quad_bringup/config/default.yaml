@@ -15,6 +15,7 @@ run:
     startup_timeout_s: 30.0     # wall time allowed for discovery and matching before step 0
     recorder_window_steps: 100  # the plant runs at most this many steps ahead of the recorder
     observers: [smo]            # observer nodes to start (the truth oracle is added by `truth_oracle`)
+    observer_classes: {}        # name -> MODULE:CLASS for observers that are not built in
     truth_oracle: false         # also start the diagnostic `truth` observer
 
 vehicle:
@@ -72,8 +73,10 @@ controller:
     kp: [0.01, 0.002, 5.25, 0.025, 0.025, 0.0002]
     kd: [1.0, 1.0, 3.75, 3.5, 3.5, 2.5]
     ks: [4.0, 3.75, 5.5, 6.0, 6.0, 5.0]
-    boundary_layer: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]   # p_k of eq. (34); not given in the paper
-    max_tilt_rad: 0.4           # clip of the combined desired tilt from the x-y loop
+    # p_k of eq. (34), not given in the paper: 2 on x, y softens the outer loop (whose fast
+    # pole otherwise sits at the attitude loop's bandwidth), 1 elsewhere.
+    boundary_layer: [2.0, 2.0, 1.0, 1.0, 1.0, 1.0]
+    max_tilt_rad: 0.3           # clip of the combined desired tilt from the x-y loop
     attitude_ref_filter_hz: 2.0 # filtered differentiators for phi_d, theta_d rates
     yaw_torque_over_l: false    # eq. (36) divides U4 by l too; false = plant's psi'' = U4/Iz
     reference:
@@ -89,10 +92,10 @@ controller:
 smo:
   ros__parameters:
     # Sliding mode observer on each (position, rate) pair with the nominal model (ref. [14]).
-    # Channels x, y, z, phi, theta, psi. Linear part: double poles at 4 rad/s (position) and
-    # 2 rad/s (attitude: no unmodelled torque, so the model carries the estimate).
-    l1: [8.0, 8.0, 8.0, 4.0, 4.0, 4.0]
-    l2: [16.0, 16.0, 16.0, 4.0, 4.0, 4.0]
+    # Channels x, y, z, phi, theta, psi. Linear part: double poles at 5 rad/s (position) and
+    # 1 rad/s (attitude: no unmodelled torque, so the model carries the estimate).
+    l1: [10.0, 10.0, 10.0, 2.0, 2.0, 2.0]
+    l2: [25.0, 25.0, 25.0, 1.0, 1.0, 1.0]
     k1: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
     k2: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
     boundary_layer: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]   # eps of sat(e/eps)

@@ -1,0 +1,145 @@
+"""`quad bench`: performance, reported as ratios against anchors measured in the same run.
+
+Anchors (the floors): a two-process rclpy ping-pong on this run's own domain (the
+middleware floor: one round trip = two hops, the least a lockstep step can cost) and the
+in-process engine stepping the same core classes (the compute floor). Measured: the
+lockstep real-time factor of plant + controller + SMO + recorder, and the cost of each
+added observer node. Nothing here is asserted; tests never assert speed.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .config import resolve
+from .domain import DomainLease, apply_to_this_process, run_environment
+
+PING_TOPIC = '/quad/sync/bench_ping'
+PONG_TOPIC = '/quad/sync/bench_pong'
+
+_ECHO = r'''
+import rclpy, sys
+from rclpy.experimental import EventsExecutor
+from std_msgs.msg import Float64MultiArray
+from quad_msgs_py.qos import STEP_QOS
+rclpy.init()
+node = rclpy.create_node('bench_echo')
+pub = node.create_publisher(Float64MultiArray, sys.argv[2], STEP_QOS)
+node.create_subscription(Float64MultiArray, sys.argv[1], pub.publish, STEP_QOS)
+ex = EventsExecutor(); ex.add_node(node)
+try:
+    while rclpy.ok():
+        ex.spin_once(timeout_sec=0.1)
+except BaseException:
+    pass
+'''
+
+
+def ping_pong(round_trips: int = 2000) -> float:
+    """Round trips per second between this process and an echo process (24 float64)."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from quad_msgs_py.qos import STEP_QOS
+    lease = DomainLease.acquire()
+    env = run_environment(lease.domain_id, 'bench')
+    apply_to_this_process(lease.domain_id, 'bench')
+    echo = subprocess.Popen([sys.executable, '-c', _ECHO, PING_TOPIC, PONG_TOPIC], env=env,
+                            start_new_session=True)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=lease.domain_id)
+    try:
+        node = rclpy.create_node('bench_ping', context=context)
+        got = []
+        pub = node.create_publisher(Float64MultiArray, PING_TOPIC, STEP_QOS)
+        node.create_subscription(Float64MultiArray, PONG_TOPIC, lambda m: got.append(1), STEP_QOS)
+        ex = EventsExecutor(context=context)
+        ex.add_node(node)
+        msg = Float64MultiArray(data=[0.0] * 24)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not got:       # until matched both ways
+            pub.publish(msg)
+            ex.spin_once(timeout_sec=0.05)
+        while ex.spin_once(timeout_sec=0.2) is None and got and False:
+            pass
+        time.sleep(0.3)
+        for _ in range(50):
+            ex.spin_once(timeout_sec=0.01)
+        got.clear()
+        t0 = time.perf_counter()
+        for i in range(round_trips):
+            pub.publish(msg)
+            n = len(got)
+            while len(got) == n:
+                ex.spin_once(timeout_sec=1.0)
+                if time.perf_counter() - t0 > 120:
+                    raise RuntimeError('ping-pong stalled')
+        return round_trips / (time.perf_counter() - t0)
+    finally:
+        rclpy.try_shutdown(context=context)
+        echo.terminate()
+        echo.wait(timeout=10)
+        lease.release()
+
+
+def inprocess_rtf(cfg: dict) -> float:
+    from .inprocess import fly
+    t0 = time.perf_counter()
+    fly(cfg)
+    return cfg['run']['duration_s'] / (time.perf_counter() - t0)
+
+
+def graph_rtf(cfg: dict) -> float:
+    from .launcher import launch
+    with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
+        result = launch(cfg, Path(tmp) / 'run', show_progress=False, score=False)
+    if result.outcome != 'completed':
+        raise RuntimeError(f'bench flight {result.outcome}: {result.reason}')
+    return result.real_time_factor
+
+
+def with_extra_observers(cfg: dict, n: int) -> dict:
+    """n more SMO instances as user-class observers (smo_2, smo_3, ...)."""
+    cfg = copy.deepcopy(cfg)
+    for i in range(2, 2 + n):
+        name = f'smo_{i}'
+        cfg['run']['observers'].append(name)
+        cfg['run']['observer_classes'][name] = 'quad_observers.smo:SlidingModeObserver'
+        cfg[name] = copy.deepcopy(cfg['smo'])
+    return cfg
+
+
+def main(args) -> int:
+    duration = 2.0 if args.quick else float(args.duration)
+    cfg = resolve(None, [], duration_s=duration)
+    rows = []
+    print(f'quad bench: {duration} sim s per graph run, {cfg["run"]["rate_hz"]} Hz, '
+          f'{os.cpu_count()} cores', file=sys.stderr)
+    pp = ping_pong(500 if args.quick else 3000)
+    rows.append(('middleware floor: ping-pong round trips/s', pp, None))
+    ip = inprocess_rtf(resolve(None, [], duration_s=max(duration, 10.0)))
+    rows.append(('compute floor: in-process real-time factor', ip, None))
+    base = graph_rtf(cfg)
+    steps_per_s = base * cfg['run']['rate_hz']
+    rows.append(('graph lockstep real-time factor (plant, controller, smo, recorder)', base,
+                 f'{base / ip:.3f} of in-process; {steps_per_s / pp:.3f} steps per ping-pong round trip'))
+    for n in (1, 2):
+        rtf = graph_rtf(with_extra_observers(cfg, n))
+        per_obs_ms = (1 / (rtf * cfg['run']['rate_hz']) - 1 / steps_per_s) * 1e3 / n
+        rows.append((f'graph real-time factor with {n} added observer node(s)', rtf,
+                     f'{rtf / base:.3f} of the base graph; {per_obs_ms:.3f} ms per step per added observer'))
+    width = max(len(r[0]) for r in rows)
+    for name, value, ratio in rows:
+        print(f'{name:<{width}}  {value:10.2f}' + (f'   ({ratio})' if ratio else ''))
+    goal = 10.0
+    print(f'goal: real-time factor >= {goal} at 200 Hz; reached {base:.2f} '
+          f'({"met" if base >= goal else "not met"})')
+    print(json.dumps({'ping_pong_rtps': pp, 'inprocess_rtf': ip, 'graph_rtf': base}))
+    return 0
