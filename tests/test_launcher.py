@@ -55,12 +55,16 @@ def test_realtime_flight_counts_late_commands(tmp_path):
 
 
 def test_paper_literal_delay_ends_with_a_clear_outcome(tmp_path):
+    """T = 0.25 s with the literal /l on U4 leaves the tilt envelope within seconds
+    (measured: 5.13 s, seed 1) and ends cleanly as `diverged`, exit code 3."""
     run = fly(tmp_path / 'literal', '--config', 'paper-literal')
     score = run['score']
-    assert score['outcome'] in ('completed', 'diverged')
-    if score['outcome'] == 'diverged':
-        assert any(e['kind'] == 'diverged' and 'exceeds' in e['detail'] for e in score['events'])
-        assert run['proc'].returncode == 3
+    assert score['outcome'] == 'diverged', score
+    assert run['proc'].returncode == 3
+    diverged = [e for e in score['events'] if e['kind'] == 'diverged']
+    assert len(diverged) == 1 and 'tilt' in diverged[0]['detail'], score['events']
+    assert diverged[0]['t'] < 20.0
+    assert leftover_pids(run['out']) == []
 
 
 def test_bad_configuration_is_a_clear_error(tmp_path):
@@ -100,3 +104,71 @@ def test_colcon_lists_and_builds_every_package(tmp_path):
         assert (tmp_path / 'install' / name / 'share' / name / 'package.xml').exists()
         marker = tmp_path / 'install' / name / 'share' / 'ament_index' / 'resource_index' / 'packages' / name
         assert marker.exists()
+
+
+def test_nan_and_missized_inputs_are_reported_and_the_graph_flies_on(tmp_path):
+    """Inject a NaN measurement and a 3-rotor command (future stamps) into a live run: the
+    observer and plant report bad_input, keep their last good value, and stay up."""
+    import numpy as np
+    import rclpy
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from sensor_msgs.msg import JointState
+
+    from quad_msgs_py import convert as C
+    from quad_msgs_py.qos import STEP_QOS
+
+    out = tmp_path / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
+                             '--duration', '20', '--out', str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    graph = out / 'graph.json'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (graph.exists() and
+                                               json.loads(graph.read_text()).get('topics')):
+        time.sleep(0.1)
+    domain = json.loads(graph.read_text())['domain_id']
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node('injector', context=context)
+        pub_y = node.create_publisher(PoseWithCovarianceStamped, T.MEASUREMENT, STEP_QOS)
+        pub_cmd = node.create_publisher(JointState, T.ROTOR_CMD, STEP_QOS)
+        wait = time.monotonic() + 30
+        while time.monotonic() < wait and (pub_y.get_subscription_count() < 2
+                                           or pub_cmd.get_subscription_count() < 2):
+            time.sleep(0.05)
+        bad_y = C.measurement_to_msg(np.zeros(6), C.stamp_ns(3000, 200.0), np.full(6, 0.01))
+        bad_y.pose.pose.position.x = float('nan')
+        pub_y.publish(bad_y)
+        bad_cmd = JointState(name=['rotor_1', 'rotor_2', 'rotor_3'], velocity=[1.0, 2.0, 3.0],
+                             position=[0.0] * 3, effort=[0.0] * 3)
+        bad_cmd.header.stamp = C.time_msg(C.stamp_ns(3100, 200.0))
+        pub_cmd.publish(bad_cmd)
+        _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert proc.returncode == 0, err[-3000:]
+    score = json.loads((out / 'score.json').read_text())
+    assert score['outcome'] == 'completed' and score['steps'] == 4000
+    kinds = {(e['kind'], e['detail'].split(' at ')[0]) for e in score['events']}
+    assert ('bad_input', 'measurement') in kinds, score['events']
+    assert ('bad_input', 'rotor_cmd') in kinds, score['events']
+    codes = json.loads(graph.read_text())
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    est = msgs[T.estimate_topic('smo')]
+    assert len(est) == 4000                       # the observer never stopped publishing
+    assert all(np.isfinite(m.pose.pose.position.x) for _, m in est)
+    assert all(np.isfinite(m.pose.pose.position.x) for _, m in msgs[T.TRUTH])
+    assert leftover_pids(out) == [] and codes['live'] is False
+
+
+def test_bench_reports_every_ratio():
+    """A smoke run of `quad bench --quick`: every row is printed with a positive number.
+    (Speed itself is reported, never asserted.)"""
+    proc = quad('bench', '--quick')
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(summary) == {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf'}
+    assert all(v > 0 for v in summary.values())
+    assert proc.stdout.count('added observer node') == 2

@@ -67,8 +67,6 @@ def ping_pong(round_trips: int = 2000) -> float:
         while time.monotonic() < deadline and not got:       # until matched both ways
             pub.publish(msg)
             ex.spin_once(timeout_sec=0.05)
-        while ex.spin_once(timeout_sec=0.2) is None and got and False:
-            pass
         time.sleep(0.3)
         for _ in range(50):
             ex.spin_once(timeout_sec=0.01)

@@ -11,7 +11,6 @@ per-step topic has reached the last step (or, for a topic whose publisher died, 
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
@@ -20,7 +19,7 @@ from std_msgs.msg import Int64, String
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
 from quad_msgs_py.qos import offered_qos_yaml, qos_for
-from quad_msgs_py.quadnode import QuadNode, load_run_config, spin
+from quad_msgs_py.quadnode import QuadNode, load_run_config, node_main
 
 from .bag import BagWriter
 
@@ -63,7 +62,7 @@ class RecorderNode(QuadNode):
                 stamp = self.latest_stamp
         if stamp > self.latest_stamp:
             self.latest_stamp = stamp
-        self.writer.write(topic, bytes(data), stamp, stamp)
+        self.writer.write(topic, data, stamp, stamp)
         if topic in self.last_step:
             k = self.step_of(stamp)
             if k > self.last_step[topic]:
@@ -110,15 +109,15 @@ class RecorderNode(QuadNode):
         self.finish()
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description='quadsitl recorder node')
-    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
+def _arguments(parser):
     parser.add_argument('--out', required=True, help='bag directory to create')
     parser.add_argument('--metadata', required=True, help='JSON stored in the bag as quad_run')
-    args, ros_args = parser.parse_known_args(argv)
-    config = load_run_config(args.config)
-    metadata = load_run_config(args.metadata)
-    spin(lambda: RecorderNode(config, args.out, metadata), ros_args)
+
+
+def main(argv=None):
+    node_main('quadsitl recorder node',
+              lambda config, args: RecorderNode(config, args.out, load_run_config(args.metadata)),
+              argv, _arguments)
 
 
 if __name__ == '__main__':

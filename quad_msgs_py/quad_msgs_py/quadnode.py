@@ -5,6 +5,7 @@ ROS-free core; this base only handles the graph plumbing.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 
@@ -13,6 +14,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from . import diagnostics as D
+from .convert import MessageError
 from . import topics as T
 from .graph import active_observers, expected_subscribers, graph_plan
 from .qos import qos_for
@@ -96,6 +98,24 @@ class QuadNode(Node):
             status = D.event_status(self.get_name(), kind, stamp, detail)
             self._diag_pub.publish(D.diagnostic_array(stamp, [status]))
 
+    def decode(self, convert, msg, stamp_ns: int, what: str, last=None):
+        """convert(msg); on a MessageError a `bad_input` event and `last` instead
+        (None when there is no good value yet: the caller drops the message)."""
+        try:
+            return convert(msg)
+        except MessageError as exc:
+            action = 'using the last good value' if last is not None else \
+                'skipped (no good value yet)'
+            self.event('bad_input', f'{what} at {stamp_ns} ns: {exc}; {action}', stamp_ns)
+            return last
+
+    def put_first(self, matcher, key, stamp_ns: int, value, what: str) -> bool:
+        """Store by stamp; a second message with the same stamp loses (`duplicate` event)."""
+        if matcher.put(key, stamp_ns, value):
+            return True
+        self.event('duplicate', f'second {what} stamped {stamp_ns} ns ignored', stamp_ns)
+        return False
+
     def health(self, stamp_ns: int, values: dict):
         if self._diag_pub is not None:
             status = D.health_status(self.get_name(), values)
@@ -112,6 +132,17 @@ def make_executor():
         return SingleThreadedExecutor()
     from rclpy.experimental import EventsExecutor
     return EventsExecutor()
+
+
+def node_main(description: str, make_node, argv=None, add_arguments=None):
+    """The command line of every node: --config RESOLVED.json [own options] [ROS args]."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
+    if add_arguments is not None:
+        add_arguments(parser)
+    args, ros_args = parser.parse_known_args(argv)
+    config = load_run_config(args.config)
+    spin(lambda: make_node(config, args), ros_args)
 
 
 def spin(node_factory, argv=None):

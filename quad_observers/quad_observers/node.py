@@ -8,7 +8,6 @@ value; the node never exits on a message.
 """
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
@@ -16,7 +15,7 @@ import numpy as np
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
 from quad_msgs_py.matching import StampMatcher
-from quad_msgs_py.quadnode import QuadNode, load_run_config, spin
+from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import mix
 from quad_plant.params import initial_rotor_speeds, vehicle_params
 
@@ -53,19 +52,11 @@ class ObserverNode(QuadNode):
     # -- inputs --------------------------------------------------------------------------
     def on_measurement(self, msg):
         stamp = C.header_ns(msg)
-        try:
-            y = C.msg_to_measurement(msg)
-        except C.MessageError as exc:
-            if self.last_y is None:
-                self.event('bad_input', f'measurement at {stamp} ns: {exc}; no good value yet, '
-                           'skipped', stamp)
-                return
-            self.event('bad_input', f'measurement at {stamp} ns: {exc}; using the last good '
-                       'measurement', stamp)
-            y = self.last_y
+        y = self.decode(C.msg_to_measurement, msg, stamp, 'measurement', self.last_y)
+        if y is None:
+            return
         self.last_y = y
-        if not self.inputs.put(MEASUREMENT_KEY, stamp, y):
-            self.event('duplicate', f'second measurement stamped {stamp} ns ignored', stamp)
+        if not self.put_first(self.inputs, MEASUREMENT_KEY, stamp, y, 'measurement'):
             return
         if self.next_step is None:
             self.next_step = self.step_of(stamp)
@@ -73,26 +64,17 @@ class ObserverNode(QuadNode):
 
     def on_control(self, msg):
         stamp = C.header_ns(msg)
-        try:
-            u = C.wrench_to_control(msg)
-        except C.MessageError as exc:
-            self.event('bad_input', f'control at {stamp} ns: {exc}; using the last good '
-                       'control', stamp)
-            u = self.last_u if self.last_u is not None else self.hover
+        last = self.last_u if self.last_u is not None else self.hover
+        u = self.decode(C.wrench_to_control, msg, stamp, 'control', last)
         self.last_u = u
-        if not self.inputs.put(CONTROL_KEY, stamp, u):
-            self.event('duplicate', f'second control stamped {stamp} ns ignored', stamp)
-            return
-        self.try_step()
+        if self.put_first(self.inputs, CONTROL_KEY, stamp, u, 'control'):
+            self.try_step()
 
     def on_truth(self, msg):
         stamp = C.header_ns(msg)
-        try:
-            x = C.odometry_to_state(msg)
-        except C.MessageError as exc:
-            self.event('bad_input', f'truth at {stamp} ns: {exc}; skipped', stamp)
-            return
-        self.publish(stamp, self.core.estimate_from_truth(x))
+        x = self.decode(C.odometry_to_state, msg, stamp, 'truth')
+        if x is not None:
+            self.publish(stamp, self.core.estimate_from_truth(x))
 
     # -- stepping ----------------------------------------------------------------------------
     def try_step(self):
@@ -143,15 +125,16 @@ class ObserverNode(QuadNode):
             self.health(stamp, values)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description='quadsitl observer node')
-    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
+def _arguments(parser):
     parser.add_argument('--name', required=True, help='observer name (ROS name)')
     parser.add_argument('--class', dest='class_spec', default=None,
                         help='MODULE:CLASS of a user observer (default: the built-in NAME)')
-    args, ros_args = parser.parse_known_args(argv)
-    config = load_run_config(args.config)
-    spin(lambda: ObserverNode(config, args.name, args.class_spec), ros_args)
+
+
+def main(argv=None):
+    node_main('quadsitl observer node',
+              lambda config, args: ObserverNode(config, args.name, args.class_spec),
+              argv, _arguments)
 
 
 if __name__ == '__main__':

@@ -8,7 +8,6 @@ a missing rotor command is then held (zero-order hold).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
@@ -19,7 +18,7 @@ from quad_msgs_py import topics as T
 from quad_msgs_py.graph import RECORDER, nodes_that_announce
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.qos import qos_for
-from quad_msgs_py.quadnode import QuadNode, load_run_config, spin
+from quad_msgs_py.quadnode import QuadNode, node_main
 
 from .params import initial_rotor_speeds
 from .plant import Plant, steps_for
@@ -79,16 +78,9 @@ class PlantNode(QuadNode):
     # -- inputs ---------------------------------------------------------------------------
     def on_rotor_cmd(self, msg):
         stamp = C.header_ns(msg)
-        try:
-            cmd = C.joint_state_to_rotors(msg)
-        except C.MessageError as exc:
-            self.event('bad_input', f'rotor_cmd at {stamp} ns rejected ({exc}); holding the '
-                       'last command', stamp)
-            cmd = self.last_cmd
-        if not self.commands.put(CONTROLLER_KEY, stamp, cmd):
-            self.event('duplicate', f'second rotor_cmd stamped {stamp} ns ignored', stamp)
-            return
-        self.try_advance()
+        cmd = self.decode(C.joint_state_to_rotors, msg, stamp, 'rotor_cmd', self.last_cmd)
+        if self.put_first(self.commands, CONTROLLER_KEY, stamp, cmd, 'rotor_cmd'):
+            self.try_advance()
 
     def on_estimate(self, name: str, data: bytes):
         try:
@@ -172,9 +164,6 @@ class PlantNode(QuadNode):
              'late_commands': self.late_commands, 'timeouts': self.timeouts})))
         self.get_logger().info(f'flight ended at step {self.k}: {outcome} {reason}')
 
-    def on_ready(self):
-        """Own publishers matched; step 0 waits for every node's announcement (watchdog)."""
-
     def on_watchdog(self):
         if self.ended:
             return
@@ -221,11 +210,7 @@ class PlantNode(QuadNode):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description='quadsitl plant node')
-    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
-    args, ros_args = parser.parse_known_args(argv)
-    config = load_run_config(args.config)
-    spin(lambda: PlantNode(config), ros_args)
+    node_main('quadsitl plant node', lambda config, args: PlantNode(config), argv)
 
 
 if __name__ == '__main__':

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import MEASURED_INDICES, accelerations
-from .mixing import mix, rotor_thrusts
+from .mixing import rotor_thrusts
 from .noise import HeldGaussianNoise, hold_steps_for
 from .params import VehicleParams, random_stream, vehicle_params
 from .wind import KT, DrydenGust, low_altitude_turbulence
@@ -248,4 +248,4 @@ class Plant:
                            violation=violation)
 
 
-__all__ = ['Plant', 'PlantSample', 'Actuator', 'steps_for', 'mix']
+__all__ = ['Plant', 'PlantSample', 'Actuator', 'steps_for']

@@ -6,13 +6,11 @@ Core: quad_smc.controller.SlidingModeController.
 """
 from __future__ import annotations
 
-import argparse
-
 from std_msgs.msg import String
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
-from quad_msgs_py.quadnode import QuadNode, load_run_config, spin
+from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import rotor_thrusts
 
 from .controller import SlidingModeController, controller_model
@@ -41,16 +39,10 @@ class ControllerNode(QuadNode):
             self.event('duplicate', f'estimate of {self.feedback} for step {k} after step '
                        f'{self.next_step - 1} was computed; ignored', stamp)
             return
-        try:
-            x_hat = C.odometry_to_state(msg)
-        except C.MessageError as exc:
-            if self.last_estimate is None:
-                self.event('bad_input', f'estimate of {self.feedback} at step {k}: {exc}; no '
-                           'good estimate yet, skipped', stamp)
-                return
-            self.event('bad_input', f'estimate of {self.feedback} at step {k}: {exc}; using the '
-                       'last good estimate', stamp)
-            x_hat = self.last_estimate
+        x_hat = self.decode(C.odometry_to_state, msg, stamp, f'estimate of {self.feedback}',
+                            self.last_estimate)
+        if x_hat is None:
+            return
         self.last_estimate = x_hat
         self._last_stamp_ns = stamp
         out = self.core.step(k / self.rate_hz, x_hat)
@@ -64,11 +56,8 @@ class ControllerNode(QuadNode):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description='quadsitl sliding mode controller node')
-    parser.add_argument('--config', required=True, help='resolved run configuration (JSON)')
-    args, ros_args = parser.parse_known_args(argv)
-    config = load_run_config(args.config)
-    spin(lambda: ControllerNode(config), ros_args)
+    node_main('quadsitl sliding mode controller node',
+              lambda config, args: ControllerNode(config), argv)
 
 
 if __name__ == '__main__':
