@@ -157,7 +157,7 @@ def test_qos_profiles():
         assert p.reliability == ReliabilityPolicy.RELIABLE
         assert p.durability == durability
     check(q.STEP_QOS, 1000, DurabilityPolicy.VOLATILE)
-    check(q.LATCHED_QOS, 1, DurabilityPolicy.TRANSIENT_LOCAL)
+    check(q.LATCHED_QOS, 64, DurabilityPolicy.TRANSIENT_LOCAL)
     check(q.DIAGNOSTICS_QOS, 100, DurabilityPolicy.VOLATILE)
     check(q.SYNC_QOS, 10, DurabilityPolicy.VOLATILE)
     for topic, _ in t.per_step_topics(['smo']):
@@ -176,7 +176,7 @@ INF = {'sec': 9223372036, 'nsec': 854775807}
 
 @pytest.mark.parametrize('profile,hist,depth,rel,dur', [
     (q.STEP_QOS, 'keep_last', 1000, 'reliable', 'volatile'),
-    (q.LATCHED_QOS, 'keep_last', 1, 'reliable', 'transient_local'),
+    (q.LATCHED_QOS, 'keep_last', 64, 'reliable', 'transient_local'),
     (q.DIAGNOSTICS_QOS, 'keep_last', 100, 'reliable', 'volatile'),
     (q.SYNC_QOS, 'keep_last', 10, 'reliable', 'volatile'),
 ])
@@ -924,3 +924,13 @@ def test_diagnostic_array():
         d.diagnostic_array(0, ['not a status'])
     with pytest.raises(MessageError):
         d.diagnostic_array(0.5, [])
+
+
+def test_latched_readers_hold_every_nodes_announcement():
+    """/quad/sync/ready has one writer per node and a keyless topic keeps one history for
+    all of them: a reader shallower than the number of announcing nodes loses
+    announcements that arrive together (that hung 2 of 8 launches at startup)."""
+    from quad_msgs_py.graph import graph_plan, nodes_that_announce
+    observers = ['smo', 'mlnn', 'shlnn', 'ekf', 'truth'] + [f'user_{i}' for i in range(20)]
+    announcing = nodes_that_announce(graph_plan(observers, 'smo'))
+    assert q.qos_for(t.SYNC_READY).depth >= len(announcing)

@@ -39,7 +39,7 @@ def _default_out() -> Path:
 
 
 def cmd_fly(args) -> int:
-    from .launcher import launch_with_startup_retry
+    from .launcher import launch
     from .score import format_table
     cfg = _config_from_args(args)
     out = Path(args.out) if args.out else _default_out()
@@ -48,7 +48,7 @@ def cmd_fly(args) -> int:
           f"{run['rate_hz']} Hz, {run['mode']}, observers {run['observers']}"
           f"{' + truth' if run['truth_oracle'] else ''}, feedback "
           f"{cfg['controller']['feedback']} -> {out}", file=sys.stderr)
-    result = launch_with_startup_retry(cfg, out, show_progress=not args.quiet)
+    result = launch(cfg, out, show_progress=not args.quiet)
     score_path = out / 'score.json'
     if score_path.exists():
         print(format_table(json.loads(score_path.read_text())))

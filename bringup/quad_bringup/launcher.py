@@ -277,30 +277,6 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     return result
 
 
-def launch_with_startup_retry(cfg: dict, out_dir, retries: int = 2, **kw) -> RunResult:
-    """launch(), restarted on a fresh domain when discovery failed before step 0.
-
-    Known issue: about one launch in ten here, a node's publisher never matched a peer
-    within run.startup_timeout_s (Fast DDS discovery of simultaneously started participants).
-    Nothing has flown then, so a restart changes no result; each failed start is kept in
-    DIR/startup-failure-N/ and reported on stderr.
-    """
-    out_dir = Path(out_dir)
-    for attempt in range(retries + 1):
-        result = launch(cfg, out_dir, **kw)
-        failed_start = result.outcome == 'aborted' and result.end_info.get('last_step', 0) < 0
-        if not failed_start or attempt == retries:
-            return result
-        keep = out_dir / f'startup-failure-{attempt + 1}'
-        keep.mkdir()
-        for item in list(out_dir.iterdir()):
-            if not item.name.startswith('startup-failure-'):
-                item.rename(keep / item.name)
-        print(f'quad: startup failed ({result.reason}); restarting the graph (kept in {keep})',
-              file=sys.stderr)
-    return result
-
-
 def recover_bag(bag_dir: Path) -> dict | None:
     """The recorder died: turn every complete chunk into a finished bag, keep the raw file."""
     from .bag import recover

@@ -17,7 +17,11 @@ STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       durability=DurabilityPolicy.VOLATILE,
                       liveliness=LivelinessPolicy.AUTOMATIC)
 #: Latched state: /quad/feedback, /quad/sync/ready, /quad/sync/end (a late joiner gets the last).
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+# Depth 64, not 1: these topics have many writers (every node announces on
+# /quad/sync/ready) and a keyless topic keeps one history for all of them, so a reader of
+# depth 1 overwrote announcements that arrived in the same executor turn (measured: 2 of 8
+# launches hung at startup). Each writer sends a handful of samples at most.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          liveliness=LivelinessPolicy.AUTOMATIC)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -64,8 +65,12 @@ class QuadNode(Node):
         from std_msgs.msg import String
         if self._diag_pub is None and T.DIAGNOSTICS in self.plan[self.get_name()]['pub']:
             self._diag_pub = self.publisher(T.DIAGNOSTICS)
-        self._ready_pub = self.create_publisher(String, T.SYNC_READY, qos_for(T.SYNC_READY))
+        # The announcement's own writer must match the plant's reader too, so the sample is
+        # never left to transient-local late-joiner delivery.
+        self._ready_pub = self.publisher(T.SYNC_READY, String)
         self._ready_msg = String(data=self.get_name())
+        self._handshake_started = time.monotonic()
+        self._reported_unmatched = False
         self._ready_timer = self.create_timer(0.02, self._check_ready)
 
     def unmatched(self) -> list[str]:
@@ -74,8 +79,17 @@ class QuadNode(Node):
                 if pub.get_subscription_count() < need]
 
     def _check_ready(self):
-        if self._ready_sent or self.unmatched():
+        if self._ready_sent:
             return
+        unmatched = self.unmatched()
+        if unmatched:
+            waited = time.monotonic() - self._handshake_started
+            if waited > 5.0 and not self._reported_unmatched:
+                self._reported_unmatched = True
+                self.get_logger().warning(f'not ready after {waited:.1f} s: unmatched '
+                                          f'publishers {unmatched}')
+            return
+        self.get_logger().info('ready: every publisher matched')
         self._ready_sent = True
         self._ready_pub.publish(self._ready_msg)
         self.destroy_timer(self._ready_timer)
