@@ -94,13 +94,13 @@ def inprocess_rtf(cfg: dict) -> float:
     return cfg['run']['duration_s'] / (time.perf_counter() - t0)
 
 
-def graph_rtf(cfg: dict) -> float:
+def graph_run(cfg: dict):
     from .launcher import launch
     with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
         result = launch(cfg, Path(tmp) / 'run', show_progress=False, score=False)
     if result.outcome != 'completed':
         raise RuntimeError(f'bench flight {result.outcome}: {result.reason}')
-    return result.real_time_factor
+    return result
 
 
 def with_extra_observers(cfg: dict, n: int) -> dict:
@@ -124,15 +124,25 @@ def main(args) -> int:
     rows.append(('middleware floor: ping-pong round trips/s', pp, None))
     ip = inprocess_rtf(resolve(None, [], duration_s=max(duration, 10.0)))
     rows.append(('compute floor: in-process real-time factor', ip, None))
-    base = graph_rtf(cfg)
+    run = graph_run(cfg)
+    base = run.real_time_factor
     steps_per_s = base * cfg['run']['rate_hz']
     rows.append(('graph lockstep real-time factor (plant, controller, smo, recorder)', base,
                  f'{base / ip:.3f} of in-process; {steps_per_s / pp:.3f} steps per ping-pong round trip'))
     for n in (1, 2):
-        rtf = graph_rtf(with_extra_observers(cfg, n))
+        rtf = graph_run(with_extra_observers(cfg, n)).real_time_factor
         per_obs_ms = (1 / (rtf * cfg['run']['rate_hz']) - 1 / steps_per_s) * 1e3 / n
         rows.append((f'graph real-time factor with {n} added observer node(s)', rtf,
                      f'{rtf / base:.3f} of the base graph; {per_obs_ms:.3f} ms per step per added observer'))
+    # Where the time goes: each process's CPU time per step of the base graph run (the
+    # launcher includes its start-up imports); wall per step is what lockstep pays.
+    n_steps = duration * cfg['run']['rate_hz']
+    wall_ms = run.wall_s / n_steps * 1e3
+    for name, cpu in sorted(run.cpu_s.items(), key=lambda kv: -kv[1]):
+        rows.append((f'  CPU ms per step: {name}', cpu / n_steps * 1e3,
+                     f'{cpu / run.wall_s:.0%} of one core'))
+    rows.append(('  wall ms per step (lockstep)', wall_ms,
+                 f'{sum(run.cpu_s.values()) / n_steps * 1e3 / wall_ms:.2f} cores busy on average'))
     width = max(len(r[0]) for r in rows)
     for name, value, ratio in rows:
         print(f'{name:<{width}}  {value:10.2f}' + (f'   ({ratio})' if ratio else ''))

@@ -61,6 +61,7 @@ class RunResult:
     domain_id: int
     exit_codes: dict = field(default_factory=dict)
     recovered: dict | None = None
+    cpu_s: dict = field(default_factory=dict)      # node -> CPU seconds (user + system)
 
     @property
     def real_time_factor(self) -> float:
@@ -90,6 +91,15 @@ def spawn(name: str, argv: list, env: dict, log_dir: Path) -> NodeProcess:
                              preexec_fn=_die_with_parent)
     log.close()
     return NodeProcess(name, argv, popen, log_path)
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a live process (Linux /proc), None if it is gone."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def stop(processes: list[NodeProcess]):
@@ -207,6 +217,8 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     processes: list[NodeProcess] = []
     progress = Progress(duration, show_progress)
     started = time.monotonic()
+    launcher_cpu0 = time.process_time()
+    cpu: dict[str, float] = {}          # last CPU reading of each node while it lived
     first_progress_wall = None
     last_advance_wall = started
     last_progress = -1
@@ -221,6 +233,10 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
         while True:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
+            for p in processes:
+                reading = cpu_seconds(p.pid) if p.popen.returncode is None else None
+                if reading is not None:
+                    cpu[p.name] = reading
             if state['progress'] > last_progress:
                 if first_progress_wall is None:
                     first_progress_wall = now
@@ -241,6 +257,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
                 reason = f'no progress for {stall_limit:.0f} s (hang watchdog)'
                 break
         end_wall = time.monotonic()
+        cpu['launcher'] = time.process_time() - launcher_cpu0
         progress.update((max(last_progress, 0) + 1) / rate, final=True)
     finally:
         producers = [p for p in processes if p.name != 'recorder']
@@ -270,7 +287,8 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     sim = (max(last_progress, 0) + 1) / rate
     result = RunResult(out_dir=out_dir, bag_dir=bag_dir, outcome=outcome, reason=reason,
                        end_info=end, wall_s=wall, sim_s=sim, domain_id=lease.domain_id,
-                       exit_codes=exit_codes, recovered=recovered)
+                       exit_codes=exit_codes, recovered=recovered,
+                       cpu_s=cpu)
     if score:
         from .score import write_run_scores
         write_run_scores(out_dir, bag_dir)
