@@ -104,16 +104,22 @@ def _check_scalars(what, *vals):
     return vals
 
 
+def as_int(value, what: str) -> int:
+    """`value` as a Python int (numpy integers too; bool and float refused: MessageError)."""
+    if type(value) is int:
+        return value
+    if isinstance(value, bool):
+        raise MessageError(f'{what} must be an int, got {value!r}')
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise MessageError(f'{what} must be an int, got {type(value).__name__} {value!r}') \
+            from None
+
+
 def _split_ns(ns):
     """(sec, nanosec) of an integer nanosecond stamp that fits builtin_interfaces/Time."""
-    if type(ns) is not int:
-        if isinstance(ns, bool):
-            raise MessageError(f'stamp must be integer nanoseconds, got {ns!r}')
-        try:
-            ns = operator.index(ns)
-        except TypeError:
-            raise MessageError(
-                f'stamp must be integer nanoseconds, got {type(ns).__name__} {ns!r}') from None
+    ns = as_int(ns, 'stamp (integer nanoseconds)')
     sec, nsec = divmod(ns, NS_PER_S)
     if sec < _INT32_MIN or sec > _INT32_MAX:
         raise MessageError(f'stamp {ns} ns out of range of builtin_interfaces/Time (int32 sec)')
@@ -135,12 +141,7 @@ def stamp_ns(k: int, rate_hz: float) -> int:
     Computed exactly (integer arithmetic for integral rates, exact rationals otherwise),
     rounding half to even like round(); so stamps never drift with k.
     """
-    if isinstance(k, bool):
-        raise MessageError(f'step index must be an int, got {k!r}')
-    try:
-        k = operator.index(k)
-    except TypeError:
-        raise MessageError(f'step index must be an int, got {type(k).__name__} {k!r}') from None
+    k = as_int(k, 'step index')
     if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float, np.integer, np.floating)):
         raise MessageError(f'rate must be a number in Hz, got {rate_hz!r}')
     if not (_isfinite(rate_hz) and rate_hz > 0):

@@ -7,13 +7,12 @@ scorer read them back with :func:`parse_event` (score.json ``events``).
 from __future__ import annotations
 
 import math
-import operator
 
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from .convert import MessageError, _set_stamp
+from .convert import MessageError, _set_stamp, as_int
 
 __all__ = ['EVENT_KINDS', 'OK', 'WARN', 'ERROR', 'STALE', 'event_status', 'parse_event',
            'health_status', 'parse_health', 'diagnostic_array']
@@ -54,12 +53,7 @@ def event_status(node: str, kind: str, t_ns: int, detail: str = '') -> Diagnosti
     _node(node)
     if kind not in EVENT_KINDS:
         raise ValueError(f'unknown event kind {kind!r}; expected one of {EVENT_KINDS}')
-    if isinstance(t_ns, bool):
-        raise ValueError(f't_ns must be integer nanoseconds, got {t_ns!r}')
-    try:
-        t_ns = operator.index(t_ns)
-    except TypeError:
-        raise ValueError(f't_ns must be integer nanoseconds, got {t_ns!r}') from None
+    t_ns = as_int(t_ns, 't_ns (integer nanoseconds)')
     if not isinstance(detail, str):
         raise ValueError(f'detail must be a str, got {type(detail).__name__}')
     return DiagnosticStatus(
