@@ -23,9 +23,10 @@ STEPS = int(DURATION * RATE)
 @pytest.fixture(scope='module')
 def flights(tmp_path_factory):
     base = tmp_path_factory.mktemp('flights')
-    smo = fly(base / 'smo')
-    truth = fly(base / 'truth', '--feedback', 'truth')
-    again = fly(base / 'smo-again')
+    smo_only = ('--observers', 'smo', '--feedback', 'smo')
+    smo = fly(base / 'smo', *smo_only)
+    truth = fly(base / 'truth', '--observers', 'smo', '--feedback', 'truth')
+    again = fly(base / 'smo-again', *smo_only)
     return {'smo': smo, 'truth': truth, 'again': again}
 
 

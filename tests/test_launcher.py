@@ -55,8 +55,9 @@ def test_realtime_flight_counts_late_commands(tmp_path):
 
 
 def test_paper_literal_delay_ends_with_a_clear_outcome(tmp_path):
-    """T = 0.25 s with the literal /l on U4 leaves the tilt envelope within seconds
-    (measured: 5.13 s, seed 1) and ends cleanly as `diverged`, exit code 3."""
+    """T = 0.25 s with the literal /l on U4 (and the literal neural observers) leaves the
+    tilt envelope within seconds (measured with SMO feedback: 5.13 s, seed 1) and ends
+    cleanly as `diverged`, exit code 3."""
     run = fly(tmp_path / 'literal', '--config', 'paper-literal')
     score = run['score']
     assert score['outcome'] == 'diverged', score
@@ -169,6 +170,13 @@ def test_bench_reports_every_ratio():
     proc = quad('bench', '--quick')
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    costs = summary.pop('observer_us_per_update')
+    throughput = summary.pop('sweep_sim_s_per_wall_s')
+    assert set(throughput) == {'inprocess_1', 'inprocess_2', 'graph_1', 'graph_2'}
+    assert all(v > 0 for v in throughput.values())
+    assert summary.pop('scoring_over_rosbags') > 0
+    assert set(costs) == {'mlnn', 'shlnn', 'ekf', 'smo'} and all(v > 0 for v in costs.values())
     assert set(summary) == {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf'}
     assert all(v > 0 for v in summary.values())
+    assert proc.stdout.count('observer core cost') == 4
     assert proc.stdout.count('added observer node') == 2

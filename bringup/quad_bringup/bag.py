@@ -777,8 +777,11 @@ class _FileData:
         if size == 0:
             raise BagError(f'{path} is an empty file (0 bytes): the writer was stopped before '
                            'its first flush, nothing to read')
-        with open(path, 'rb') as f:
-            head = f.read(8)
+        try:
+            with open(path, 'rb') as f:
+                head = f.read(8)
+        except OSError as exc:
+            raise BagError(f'cannot read {path}: {exc.strerror}') from None
         if head != MAGIC:
             if len(head) < 8 and MAGIC.startswith(head):
                 raise BagError(f'{path} is torn inside the MCAP magic ({size} bytes): '
@@ -850,6 +853,9 @@ class _FileData:
                 self.counts[channel.topic] += 1
             elif isinstance(record, Metadata):
                 self.metadata.append((record.name, dict(record.metadata)))
+        if scanner.header is None:
+            raise BagError(f'{self.path}: not a readable MCAP file: no header record after '
+                           f'the magic ({scanner.error or "no records"})')
         self._check_header(scanner.header)
         loaded.sort(key=lambda x: (x[0], x[1]))
         self._loaded = loaded
@@ -921,9 +927,10 @@ class BagReader:
                 info = doc['rosbag2_bagfile_information']
                 names = [Path(p).name for p in info['relative_file_paths']]
                 self.bag_info = info
-            except (yaml.YAMLError, KeyError, TypeError, OSError) as exc:
-                self.problems.append(f'metadata.yaml unreadable ({exc}); using the .mcap '
-                                     'files in the directory')
+            except (yaml.YAMLError, KeyError, TypeError, ValueError, OSError) as exc:
+                unreadable = ' '.join(str(exc).split())  # YAML errors span lines
+                self.problems.append(f'metadata.yaml unreadable ({unreadable}); using the '
+                                     '.mcap files in the directory')
             else:
                 files = [self.path / n for n in names]
                 missing = [str(p) for p in files if not p.is_file()]
@@ -940,6 +947,9 @@ class BagReader:
                                  '.mcap files in the directory')
         files = sorted(self.path.glob('*.mcap'))
         if not files:
+            if meta.is_file():
+                raise BagError(f'{self.path} is not a readable bag: metadata.yaml is '
+                               f'unreadable ({unreadable}) and there is no .mcap file')
             raise BagError(f'{self.path} is not a bag: no metadata.yaml and no .mcap file')
         return files
 

@@ -2,9 +2,11 @@
 
 Anchors (the floors): a two-process rclpy ping-pong on this run's own domain (the
 middleware floor: one round trip = two hops, the least a lockstep step can cost) and the
-in-process engine stepping the same core classes (the compute floor). Measured: the
-lockstep real-time factor of plant + controller + SMO + recorder, and the cost of each
-added observer node. Nothing here is asserted; tests never assert speed.
+in-process engine stepping the same core classes (the compute floor). Measured: each
+observer core's cost per update (relative to the SMO's), the lockstep real-time factor of
+plant + controller + SMO + recorder, the cost of each added observer node, the time to
+score a bag against the time rosbags alone needs to read it, and sweep throughput for both
+engines on 1 and 2 Dask workers (LocalCluster on 127.0.0.1). Nothing here is asserted; tests never assert speed.
 """
 from __future__ import annotations
 
@@ -114,16 +116,86 @@ def with_extra_observers(cfg: dict, n: int) -> dict:
     return cfg
 
 
+def observer_costs(cfg: dict, seconds: float) -> dict:
+    """Microseconds per update of each built-in observer core, replayed on one recorded
+    in-process flight (the numerics alone, no messages)."""
+    from quad_observers.registry import BUILTIN, load_class, observer_config
+    from quad_plant.mixing import mix
+    from quad_plant.params import initial_rotor_speeds, vehicle_params
+
+    from .inprocess import fly
+    flight_cfg = copy.deepcopy(cfg)
+    flight_cfg['run'].update(duration_s=seconds, observers=['smo'], truth_oracle=False)
+    flight_cfg['controller']['feedback'] = 'smo'
+    record = fly(flight_cfg)
+    dt = 1.0 / cfg['run']['rate_hz']
+    hover = mix(initial_rotor_speeds(cfg), vehicle_params(cfg['vehicle']))
+    costs = {}
+    for name in sorted(n for n in BUILTIN if n != 'truth'):
+        observer = load_class(name)(observer_config(cfg, name), dt)
+        observer.reset(record.measurement[0], hover)
+        u_prev = [hover] + list(record.control[:-1])
+        t0 = time.perf_counter()
+        for y, u in zip(record.measurement, u_prev):
+            observer.step(y, u, dt)
+        costs[name] = (time.perf_counter() - t0) / len(record.t) * 1e6
+    return costs
+
+
+def scoring_ratio(duration_s: float) -> tuple[float, float, float]:
+    """(score_bag seconds, rosbags read seconds, ratio) on an all-observer in-process bag."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from .inprocess import fly
+    from .score import score_bag
+    with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
+        bag = Path(tmp) / 'flight'
+        fly(resolve(None, [], duration_s=duration_s), bag)
+        store = get_typestore(Stores.ROS2_JAZZY)
+        t0 = time.perf_counter()
+        with Reader(bag) as reader:
+            for conn, _, raw in reader.messages():
+                store.deserialize_cdr(raw, conn.msgtype)
+        t_rosbags = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        score_bag(bag)
+        t_score = time.perf_counter() - t0
+    return t_score, t_rosbags, t_score / t_rosbags
+
+
+def sweep_throughput(engine: str, workers: int, flights: int, duration_s: float) -> float:
+    """Simulated seconds per wall second of a sweep of `flights` case-A flights."""
+    from .sweep import run_sweep
+    jobs = []
+    for seed in range(1, flights + 1):
+        cfg = resolve(None, [], seed=seed, duration_s=duration_s)
+        jobs.append({'name': f'A-{seed}-mlnn', 'config': cfg, 'engine': engine,
+                     'shared_dir': None})
+    with tempfile.TemporaryDirectory(prefix='quad-bench-sweep-') as tmp:
+        result = run_sweep(jobs, Path(tmp), None, workers, show_progress=False)
+    if result['failures']:
+        raise RuntimeError(f'bench sweep failed: {result["failures"]}')
+    return result['sim_s'] / result['wall_s']
+
+
 def main(args) -> int:
     duration = 2.0 if args.quick else float(args.duration)
-    cfg = resolve(None, [], duration_s=duration)
+    # The base graph: the SMO alone feeding the controller (the cheapest observer).
+    cfg = resolve(None, ['run.observers=[smo]', 'controller.feedback=smo'], duration_s=duration)
     rows = []
     print(f'quad bench: {duration} sim s per graph run, {cfg["run"]["rate_hz"]} Hz, '
           f'{os.cpu_count()} cores', file=sys.stderr)
     pp = ping_pong(500 if args.quick else 3000)
     rows.append(('middleware floor: ping-pong round trips/s', pp, None))
-    ip = inprocess_rtf(resolve(None, [], duration_s=max(duration, 10.0)))
+    ip = inprocess_rtf(resolve(None, ['run.observers=[smo]', 'controller.feedback=smo'],
+                               duration_s=max(duration, 10.0)))
     rows.append(('compute floor: in-process real-time factor', ip, None))
+    costs = observer_costs(resolve(None, []), 2.0 if args.quick else 10.0)
+    for name, micros in costs.items():
+        rows.append((f'observer core cost: {name}, us per update', micros,
+                     f'{micros / costs["smo"]:.2f} x smo; {micros * cfg["run"]["rate_hz"] / 1e4:.1f} '
+                     f'% of one core at {cfg["run"]["rate_hz"]:.0f} Hz'))
     run = graph_run(cfg)
     base = run.real_time_factor
     steps_per_s = base * cfg['run']['rate_hz']
@@ -143,11 +215,27 @@ def main(args) -> int:
                      f'{cpu / run.wall_s:.0%} of one core'))
     rows.append(('  wall ms per step (lockstep)', wall_ms,
                  f'{sum(run.cpu_s.values()) / n_steps * 1e3 / wall_ms:.2f} cores busy on average'))
+    t_score, t_rosbags, score_ratio = scoring_ratio(10.0 if args.quick else 100.0)
+    rows.append((f'scoring a {10 if args.quick else 100} s all-observer bag (s)', t_score,
+                 f'{score_ratio:.2f} x the {t_rosbags:.2f} s rosbags alone needs to read it'))
+    flights, sweep_s = (2, 2.0) if args.quick else (4, 20.0)
+    throughput = {}
+    for engine in ('inprocess', 'graph'):
+        for workers in (1, 2):
+            throughput[f'{engine}_{workers}'] = rate = sweep_throughput(engine, workers,
+                                                                        flights, sweep_s)
+            rows.append((f'sweep throughput, {engine} engine, {workers} Dask worker(s) '
+                         f'(sim s / wall s)', rate,
+                         f'{flights} flights of {sweep_s:.0f} s' + (
+                             f'; {rate / throughput[f"{engine}_1"]:.2f} x 1 worker'
+                             if workers == 2 else '')))
     width = max(len(r[0]) for r in rows)
     for name, value, ratio in rows:
         print(f'{name:<{width}}  {value:10.2f}' + (f'   ({ratio})' if ratio else ''))
     goal = 10.0
     print(f'goal: real-time factor >= {goal} at 200 Hz; reached {base:.2f} '
           f'({"met" if base >= goal else "not met"})')
-    print(json.dumps({'ping_pong_rtps': pp, 'inprocess_rtf': ip, 'graph_rtf': base}))
+    print(json.dumps({'ping_pong_rtps': pp, 'inprocess_rtf': ip, 'graph_rtf': base,
+                      'observer_us_per_update': costs, 'scoring_over_rosbags': score_ratio,
+                      'sweep_sim_s_per_wall_s': throughput}))
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from .config import ConfigError, resolve, to_parameter_file
 EXIT_OUTCOME = {'completed': 0, 'diverged': 3, 'aborted': 4}
 
 
-def _config_from_args(args) -> dict:
+def _config_from_args(args, pin_weights: bool = True) -> dict:
     sets = list(args.set or [])
     if getattr(args, 'no_wind', False):
         sets.append('plant.wind.enabled=false')
@@ -31,7 +32,7 @@ def _config_from_args(args) -> dict:
             sets.append('run.truth_oracle=true')
     if getattr(args, 'realtime', False):
         overrides['mode'] = 'realtime'
-    return resolve(args.config, sets, **overrides)
+    return resolve(args.config, sets, pin_weights=pin_weights, **overrides)
 
 
 def _default_out() -> Path:
@@ -52,6 +53,7 @@ def cmd_fly(args) -> int:
     score_path = out / 'score.json'
     if score_path.exists():
         print(format_table(json.loads(score_path.read_text())))
+        _plot(out / 'flight', out / 'plots')
     print(f'outcome: {result.outcome}{(" (" + result.reason + ")") if result.reason else ""}; '
           f'{result.sim_s:.2f} sim s in {result.wall_s:.2f} wall s (real-time factor '
           f'{result.real_time_factor:.2f}); run folder {out}', file=sys.stderr)
@@ -59,6 +61,25 @@ def cmd_fly(args) -> int:
         print(f"late commands (held): {result.end_info.get('late_commands', 'unknown')}",
               file=sys.stderr)
     return EXIT_OUTCOME.get(result.outcome, 4)
+
+
+def _plot(bag, out_dir) -> list:
+    """The flight's figures; a plotting problem is reported, never fatal to a flight."""
+    from .plot import plot_bag
+    from .score import ScoreError
+    try:
+        paths = plot_bag(bag, out_dir)
+    except ScoreError as exc:
+        print(f'quad: no plots: {exc}', file=sys.stderr)
+        return []
+    print(f'plots: {", ".join(str(p) for p in paths)}', file=sys.stderr)
+    return paths
+
+
+def cmd_plot(args) -> int:
+    from .plot import default_out_dir
+    out = Path(args.out) if args.out else default_out_dir(Path(args.bag))
+    return 0 if _plot(args.bag, out) else 2
 
 
 def _parse_window(text):
@@ -75,30 +96,110 @@ def _parse_window(text):
 
 
 def cmd_score(args) -> int:
-    from .score import ScoreError, format_csv, format_table, score_bag
-    window = _parse_window(args.window)
-    status = 0
-    scores = []
-    for bag in args.bags:
-        try:
-            scores.append(score_bag(bag, window))
-        except ScoreError as exc:
-            print(f'quad score: {bag}: {exc}', file=sys.stderr)
-            status = 1
-    for score in scores:
-        for problem in score.get('problems', []):
-            print(f'quad score: warning: {problem}', file=sys.stderr)
+    """One bag: its score.json; many: Table 4 side by side with mean/spread over seeds."""
+    from .score import format_csv, format_table
+    from .summary import (format_problem, format_summary_csv, format_summary_table,
+                          score_bags, summarise)
+    scores, problems = score_bags(args.bags, _parse_window(args.window))
+    for problem in problems:
+        print(f'quad score: {format_problem(problem)}', file=sys.stderr)
+    if len(args.bags) == 1:
+        for score in scores:
+            score.pop('bag', None)
+            if args.format == 'json':
+                print(json.dumps(score, indent=1, sort_keys=True))
+            elif args.format == 'csv':
+                print(format_csv(score), end='')
+            else:
+                print(format_table(score))
+    elif scores:
+        summary = summarise(scores, problems)
         if args.format == 'json':
-            print(json.dumps(score, indent=1, sort_keys=True))
+            print(json.dumps(summary, indent=1, sort_keys=True))
         elif args.format == 'csv':
-            print(format_csv(score), end='')
+            print(format_summary_csv(summary), end='')
         else:
-            print(format_table(score))
-    return status
+            print(format_summary_table(summary))
+    return 1 if any(not p['scored'] for p in problems) else 0
+
+
+def replay_config(bag, observers: str | None, sets=()) -> dict:
+    """The source bag's configuration, set to replay it into `observers` (default: the
+    observers that flew, the truth oracle left out)."""
+    from .bag import BagError, open_bag
+    from .player_node import load_source
+    from .score import ScoreError
+    bag = Path(bag).resolve()
+    try:
+        meta = open_bag(bag).metadata('quad_run')
+    except BagError as exc:
+        raise ScoreError(str(exc)) from None
+    if not meta or 'config' not in meta:
+        raise ScoreError(f'{bag}: no quad_run metadata (not a quadsitl flight): cannot replay')
+    stored = json.loads(meta['config'])['config']
+    names = ([n.strip() for n in observers.split(',') if n.strip()] if observers
+             else [n for n in stored['run']['observers']])
+    rate = float(stored['run']['rate_hz'])
+    _, steps, _ = load_source(bag, rate)
+    if steps == 0:
+        raise ScoreError(f'{bag}: no complete step to replay')
+    overrides = dict(observers=[n for n in names if n != 'truth'],
+                     truth_oracle='truth' in names, replay_source=str(bag), mode='lockstep',
+                     duration_s=steps / rate)
+    return resolve(None, list(sets), base=stored, **overrides)
+
+
+def cmd_replay(args) -> int:
+    from .launcher import launch
+    from .score import ScoreError, format_table
+    try:
+        cfg = replay_config(args.bag, args.observers, args.set or [])
+    except ScoreError as exc:
+        print(f'quad replay: {exc}', file=sys.stderr)
+        return 1
+    out = Path(args.out) if args.out else _default_out()
+    print(f"quad replay: {args.bag} into {cfg['run']['observers']} -> {out}", file=sys.stderr)
+    result = launch(cfg, out, show_progress=not args.quiet)
+    score_path = out / 'score.json'
+    if score_path.exists():
+        print(format_table(json.loads(score_path.read_text())))
+        _plot(out / 'flight', out / 'plots')
+    return EXIT_OUTCOME.get(result.outcome, 4)
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import make_jobs, run_sweep, write_summary
+    base_sets = list(args.set or [])
+    if args.observers:
+        base_sets.append(f'run.observers=[{args.observers}]')
+    jobs = make_jobs(args, base_sets)
+    out = Path(args.out)
+    print(f'quad sweep: {len(jobs)} flights ({args.engine} engine) on '
+          f'{args.scheduler or f"a local cluster of {args.workers} workers (127.0.0.1)"} '
+          f'-> {out}', file=sys.stderr)
+    sweep = run_sweep(jobs, out, args.scheduler, args.workers, show_progress=not args.quiet)
+    summary = write_summary(out, sweep)
+    print((out / 'table.md').read_text())
+    rate = summary['throughput']['sim_s_per_wall_s']
+    print(f'{len(sweep["results"])} flights, {len(sweep["failures"])} failed; '
+          f'{rate:.2f} simulated s per wall s', file=sys.stderr)
+    for failure in sweep['failures']:
+        print(f"  failed: {failure['name']}: {failure['error']}", file=sys.stderr)
+    return 1 if sweep['failures'] else 0
 
 
 def cmd_config_show(args) -> int:
     print(to_parameter_file(_config_from_args(args)), end='')
+    return 0
+
+
+def cmd_train(args) -> int:
+    from .train import train_to_file
+    cfg = _config_from_args(args, pin_weights=False)
+    out = Path(args.out)
+    sha = train_to_file(cfg, out, small=args.small,
+                        log=lambda text: print(text, file=sys.stderr))
+    print(f'quad train: wrote {out} (sha256 {sha})')
     return 0
 
 
@@ -111,8 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='quad', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
 
-    def config_options(p):
-        p.add_argument('--case', choices=None, help='parameter case of the plant (A, B, C)')
+    def config_options(p, case=True):
+        if case:
+            p.add_argument('--case', help='parameter case of the plant (A, B, C)')
         p.add_argument('--config', help='named configuration or YAML file (overlay on default)')
         p.add_argument('--set', action='append', metavar='KEY=VALUE',
                        help='set one configuration key, e.g. plant.actuator.delay_s=0.25')
@@ -142,6 +244,45 @@ def build_parser() -> argparse.ArgumentParser:
     show = config_sub.add_parser('show', help='the full resolved configuration')
     config_options(show)
     show.set_defaults(func=cmd_config_show)
+
+    plot = sub.add_parser('plot', help="the paper's figures 4-7 for one flight (PNG)")
+    plot.add_argument('bag', metavar='BAG')
+    plot.add_argument('--out', help='folder for the PNGs (default: RUN/plots)')
+    plot.set_defaults(func=cmd_plot)
+
+    replay = sub.add_parser('replay', help="replay a flight's measurements and controls into "
+                                           'observer nodes, record and score')
+    replay.add_argument('bag', metavar='BAG')
+    replay.add_argument('--observers', help='comma-separated observer names (default: those '
+                                            'that flew)')
+    replay.add_argument('--set', action='append', metavar='KEY=VALUE',
+                        help='retune: set one configuration key, e.g. smo.k2=[1,1,1,1,1,1]')
+    replay.add_argument('--out', help='run folder (default runs/<timestamp>)')
+    replay.add_argument('--quiet', action='store_true')
+    replay.set_defaults(func=cmd_replay)
+
+    sweep = sub.add_parser('sweep', help='many flights on Dask, one summary')
+    config_options(sweep, case=False)
+    sweep.add_argument('--cases', default='A,B,C')
+    sweep.add_argument('--seeds', default='1-5', help='e.g. 1-20 or 1,3,5')
+    sweep.add_argument('--feedback', default='mlnn', help='comma-separated feedback observers')
+    sweep.add_argument('--observers', help='comma-separated observer names')
+    sweep.add_argument('--duration', type=float, help='flight length (s)')
+    sweep.add_argument('--engine', choices=('graph', 'inprocess'), default='graph')
+    sweep.add_argument('--scheduler', help='address of an existing Dask scheduler')
+    sweep.add_argument('--workers', type=int, default=os.cpu_count() or 1,
+                       help='local cluster size (default: one per core)')
+    sweep.add_argument('--shared-out', action='store_true',
+                       help='workers write run folders into --out directly (a shared path)')
+    sweep.add_argument('--out', default='sweep')
+    sweep.add_argument('--quiet', action='store_true')
+    sweep.set_defaults(func=cmd_sweep)
+
+    train = sub.add_parser('train', help='generate training data, train the neural observers')
+    config_options(train)
+    train.add_argument('--small', action='store_true', help='a quick recipe (training.small)')
+    train.add_argument('--out', default='weights.json', help='weights file to write')
+    train.set_defaults(func=cmd_train)
 
     bench = sub.add_parser('bench', help='performance benchmarks (ratios to anchors)')
     bench.add_argument('--duration', type=float, default=10.0, help='sim seconds per graph run')

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from quad_msgs_py.graph import active_observers
+from quad_msgs_py.graph import active_observers, is_replay
 
 CONFIG_PACKAGE = 'quad_bringup'
 
@@ -153,13 +153,22 @@ def _nest(parts, value) -> dict:
     return out
 
 
-def resolve(config: str | None = None, sets=(), **run_overrides) -> dict:
+def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
+            base: dict | None = None, **run_overrides) -> dict:
     """The full configuration: default, then the named/file overlay, then --set, then options.
 
     run_overrides are `run` keys from command-line options (case, seed, duration_s, ...);
-    None values are ignored.
+    None values are ignored. pin_weights: record the neural observers' weights-file hashes
+    (off for `quad train`, which makes the file). base: start from this resolved
+    configuration (a bag's, for `quad replay`) instead of default.yaml; its keys must be
+    default.yaml's.
     """
     resolved = load_parameter_file(config_dir() / 'default.yaml')
+    for section, params in (base or {}).items():    # user observers' sections are new
+        if section in resolved:
+            _overlay(resolved[section], params, section, strict=True)
+        else:
+            resolved[section] = copy.deepcopy(params)
     if config and config != 'default':
         _overlay(resolved, load_parameter_file(_locate(config)), '', strict=True)
     for assignment in sets:
@@ -169,7 +178,34 @@ def resolve(config: str | None = None, sets=(), **run_overrides) -> dict:
     if run:
         _overlay(resolved, {'run': run}, '', strict=True)
     validate(resolved)
+    if pin_weights:
+        record_weights(resolved)
     return resolved
+
+
+#: Seeds from here up are reserved for `quad train` data flights (never a run's seed).
+TRAINING_SEED_BASE = 1_000_000
+
+
+def record_weights(cfg: dict) -> None:
+    """Pin each running neural observer's weights file: its sha256 goes into the
+    configuration (and so into the bag); the observer refuses a file with another hash."""
+    from quad_observers.weights import file_sha256, resolve_path
+    for name in active_observers(cfg):
+        section = cfg.get(name, {})
+        source = section.get('weights')
+        if not isinstance(source, str) or source == 'none':
+            continue
+        path = resolve_path(source)
+        if not path.is_file():
+            raise ConfigError(f'{name}.weights: file not found: {path} (make one with '
+                              f'`quad train --out FILE`, or set {name}.weights: none)')
+        sha = file_sha256(path)
+        if section.get('weights_sha256') and section['weights_sha256'] != sha:
+            raise ConfigError(f'{name}.weights: {path} has sha256 {sha}, the configuration '
+                              f"asks for {section['weights_sha256']} (set "
+                              f"{name}.weights_sha256='' to accept this file)")
+        section['weights_sha256'] = sha
 
 
 def validate(cfg: dict) -> None:
@@ -197,6 +233,11 @@ def validate(cfg: dict) -> None:
             vehicle_params(cfg['vehicle'], case)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    seed = run['seed']
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < TRAINING_SEED_BASE:
+        raise ConfigError(f'run.seed must be an integer in [0, {TRAINING_SEED_BASE}) (seeds '
+                          f'from {TRAINING_SEED_BASE} on are reserved for training data), '
+                          f'got {seed!r}')
     if not run['timeout_s'] > 0:
         raise ConfigError('run.timeout_s must be positive')
     observers = run['observers']
@@ -210,7 +251,7 @@ def validate(cfg: dict) -> None:
     if len(set(observers)) != len(observers):
         raise ConfigError(f'run.observers has duplicates: {observers}')
     feedback = cfg['controller']['feedback']
-    if feedback not in active_observers(cfg):
+    if feedback not in active_observers(cfg) and not is_replay(cfg):
         raise ConfigError(f'controller.feedback {feedback!r} is not among the observers that '
                           f'run: {active_observers(cfg)}')
     if cfg['controller']['model'] not in ('nominal', 'case'):

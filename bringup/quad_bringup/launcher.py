@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from .config import config_hash, to_parameter_file
 from .domain import DomainLease, apply_to_this_process, run_environment
-from quad_msgs_py.graph import active_observers
+from quad_msgs_py.graph import active_observers, is_replay
 from quad_msgs_py import topics as T
 
 PR_SET_PDEATHSIG = 1
@@ -78,9 +79,12 @@ def software_version() -> str:
 
 def run_metadata(cfg: dict) -> dict:
     """What the bag stores as `quad_run`: the resolved configuration and its context."""
+    weights = {name: {'file': cfg[name]['weights'], 'sha256': cfg[name]['weights_sha256']}
+               for name in active_observers(cfg)
+               if cfg.get(name, {}).get('weights_sha256')}
     return {'config': cfg, 'case': cfg['run']['case'], 'seed': cfg['run']['seed'],
             'observers': active_observers(cfg), 'config_sha256': config_hash(cfg),
-            'software_version': software_version(), 'weights': {}}
+            'software_version': software_version(), 'weights': weights}
 
 
 def spawn(name: str, argv: list, env: dict, log_dir: Path) -> NodeProcess:
@@ -161,6 +165,10 @@ def node_commands(cfg: dict, config_path: Path, bag_dir: Path, metadata_path: Pa
         if name in user_classes:
             argv += ['--class', user_classes[name]]
         cmds.append((name, argv))
+    if is_replay(cfg):          # the player stands in for the plant and the controller
+        cmds.append(('plant', [py, '-m', 'quad_bringup.player_node', '--config',
+                               str(config_path)]))
+        return cmds
     cmds.append(('controller', [py, '-m', 'quad_smc.node', '--config', str(config_path)]))
     cmds.append(('plant', [py, '-m', 'quad_plant.node', '--config', str(config_path)]))
     return cmds
@@ -198,8 +206,10 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     apply_to_this_process(lease.domain_id, run_id)
 
     stop_requested = []
+    # Ctrl-C / SIGTERM stop the flight cleanly; signals reach the main thread only.
+    in_main = threading.current_thread() is threading.main_thread()
     previous = {s: signal.signal(s, lambda signum, frame: stop_requested.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
+                for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=lease.domain_id,
                signal_handler_options=SignalHandlerOptions.NO)

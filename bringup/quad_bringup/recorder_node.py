@@ -26,10 +26,18 @@ from .bag import BagWriter
 PROGRESS_EVERY_STEPS = 10
 
 
+def flush_interval_ns(config: dict) -> int:
+    """Flush often enough that a recorder killed when the plant is at sim time t leaves
+    every message up to t - 1 s: the recorder runs at most recorder_window_steps behind the
+    plant, so flush every (1 s - that lag), but at least every 0.1 s of sim time."""
+    lag_s = config['run']['recorder_window_steps'] / config['run']['rate_hz']
+    return int(round(max(0.1, 1.0 - lag_s) * 1e9))
+
+
 class RecorderNode(QuadNode):
     def __init__(self, config: dict, bag_dir: str, run_metadata: dict):
         super().__init__('recorder', config)
-        self.writer = BagWriter(bag_dir)
+        self.writer = BagWriter(bag_dir, flush_interval_ns=flush_interval_ns(config))
         self.writer.add_metadata('quad_run', {'config': json.dumps(run_metadata, sort_keys=True)})
         self.timeout_s = float(config['run']['timeout_s'])
         recorded = T.recorded_topics(self.observer_names)

@@ -14,6 +14,11 @@ RECORDER = 'recorder'
 LAUNCHER = 'launcher'
 
 
+def is_replay(config: dict) -> bool:
+    """A `quad replay` run: run.replay_source names the bag being played."""
+    return bool(config['run'].get('replay_source'))
+
+
 def active_observers(config: dict) -> list[str]:
     """Observer nodes of a run (resolved configuration), the truth oracle last if enabled."""
     names = list(config['run']['observers'])
@@ -22,8 +27,12 @@ def active_observers(config: dict) -> list[str]:
     return names
 
 
-def graph_plan(observers: list[str], feedback: str) -> dict[str, dict[str, set[str]]]:
-    """{node: {'pub': topics, 'sub': topics}} for a run with these observer nodes."""
+def graph_plan(observers: list[str], feedback: str,
+               replay: bool = False) -> dict[str, dict[str, set[str]]]:
+    """{node: {'pub': topics, 'sub': topics}} for a run with these observer nodes.
+
+    replay: `quad replay`'s graph: the plant node plays a recorded flight (the plant's and
+    the controller's topics) and there is no controller."""
     plan = {
         PLANT: {'pub': {T.CLOCK, T.TRUTH, T.MEASUREMENT, T.WIND, T.ROTOR_SPEEDS, T.DIAGNOSTICS,
                         T.SYNC_END, T.SYNC_READY},
@@ -36,6 +45,9 @@ def graph_plan(observers: list[str], feedback: str) -> dict[str, dict[str, set[s
                    'sub': {t for t, _ in T.recorded_topics(observers)} | {T.SYNC_END}},
         LAUNCHER: {'pub': set(), 'sub': {T.SYNC_PROGRESS, T.SYNC_END}},
     }
+    if replay:
+        plan[PLANT]['pub'] |= plan.pop(CONTROLLER)['pub'] - {T.SYNC_READY, T.DIAGNOSTICS}
+        plan[PLANT]['sub'].discard(T.ROTOR_CMD)
     for name in observers:
         # The oracle is fed the truth alone; every other observer y and u, never the truth.
         inputs = {T.TRUTH} if name == T.ORACLE_NAME else {T.MEASUREMENT, T.CONTROL}

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from . import diagnostics as D
 from .convert import MessageError
 from . import topics as T
-from .graph import active_observers, expected_subscribers, graph_plan
+from .graph import active_observers, expected_subscribers, graph_plan, is_replay
 from .qos import qos_for
 
 # DDS stays on this machine unless the user opted in (set before any rclpy.init).
@@ -38,7 +38,8 @@ class QuadNode(Node):
         run = config['run']
         self.rate_hz = float(run['rate_hz'])
         self.observer_names = active_observers(config)
-        self.plan = graph_plan(self.observer_names, config['controller']['feedback'])
+        self.plan = graph_plan(self.observer_names, config['controller']['feedback'],
+                               is_replay(config))
         self.finished = False
         self._ready_sent = False
         self._publishers_to_match: list = []

@@ -7,9 +7,14 @@
         def diagnostics(self) -> dict[str, float]:     # optional
 
 `config` is the observer's own configuration section plus `vehicle` (the nominal model's
-parameters, `vehicle_params(config['vehicle'])`) and `rate_hz`.
+parameters, `vehicle_params(config['vehicle'])`), `rate_hz`, `sensor` (the plant's noise
+section: variance, hold), `name` and `seed` (registry.observer_config). Optional hooks:
+`report(kind, detail)` queues an event the host publishes on /diagnostics; the host sets
+`start_step` (the graph step of the first step) before reset().
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -27,6 +32,28 @@ def check_vector(name: str, value, size: int) -> np.ndarray:
     return array
 
 
+def config_numbers(config: dict, key: str, size: int | None = None, *, positive=False,
+                   nonnegative=False):
+    """A number (size None) or a list of `size` numbers from an observer's configuration:
+    present, numeric (not bool), finite, and positive / non-negative if asked. A ValueError
+    naming `<observer>.<key>` otherwise."""
+    where = f"{config.get('name', 'observer')}.{key}"
+    if key not in config:
+        raise ValueError(f'{where} is missing from the configuration')
+    value = config[key]
+    items = [value] if size is None else value
+    numeric = isinstance(items, (list, tuple)) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in items)
+    out = [float(v) for v in items] if numeric else []
+    ok = numeric and (size is None or len(out) == size) and all(math.isfinite(v) for v in out)
+    ok = ok and not (positive and min(out) <= 0) and not (nonnegative and min(out) < 0)
+    if not ok:
+        what = 'a number' if size is None else f'{size} numbers'
+        kind = ', positive' if positive else (', non-negative' if nonnegative else '')
+        raise ValueError(f'{where} must be {what} (finite{kind}), got {value!r}')
+    return out[0] if size is None else out
+
+
 class Observer:
     """Base class with the input checks; subclasses implement _reset and _step."""
 
@@ -36,6 +63,18 @@ class Observer:
     def __init__(self, config: dict, dt: float):
         self.config = config
         self.dt = float(dt)
+        #: Graph step index of the first step (set by the host before reset(); 0 for a
+        #: flight-long observer). Lets a filter know the phase of the sensor's noise hold.
+        self.start_step = 0
+        self._events: list[tuple[str, str]] = []
+
+    def report(self, kind: str, detail: str) -> None:
+        """Queue an event (e.g. 'nan' after a reset to good weights) for the host to publish."""
+        self._events.append((kind, detail))
+
+    def drain_events(self) -> list[tuple[str, str]]:
+        events, self._events = self._events, []
+        return events
 
     def reset(self, y0, u0) -> None:
         self._reset(check_vector('y0', y0, 6), check_vector('u0', u0, 4))
@@ -52,3 +91,9 @@ class Observer:
 
     def _step(self, y: np.ndarray, u_prev: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+
+def drained_events(observer) -> list[tuple[str, str]]:
+    """Events an observer queued with report(); a class without the hook has none."""
+    drain = getattr(observer, 'drain_events', None)
+    return list(drain()) if callable(drain) else []

@@ -13,13 +13,14 @@ import math
 import numpy as np
 
 from quad_msgs_py import convert as C
+from quad_msgs_py import diagnostics as D
 from quad_msgs_py import topics as T
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import mix
 from quad_plant.params import initial_rotor_speeds, vehicle_params
 
-from .base import ObserverInputError
+from .base import ObserverInputError, drained_events
 from .registry import load_class, observer_config
 
 MEASUREMENT_KEY = 'y'
@@ -95,11 +96,14 @@ class ObserverNode(QuadNode):
                         return
             try:
                 if self.steps == 0:
+                    self.core.start_step = k
                     self.core.reset(y, u_prev)
                 estimate = self.core.step(y, u_prev, self.dt)
             except ObserverInputError as exc:
                 self.event('bad_input', f'step {k}: {exc}', stamp)
                 return
+            for kind, detail in self.drain_core_events():
+                self.event(kind, f'step {k}: {detail}', stamp)
             if estimate.shape != (12,) or not np.all(np.isfinite(estimate)):
                 self.event('nan', f'step {k}: the observer returned a non-finite or mis-sized '
                            f'estimate {estimate.tolist()}; not published', stamp)
@@ -110,6 +114,11 @@ class ObserverNode(QuadNode):
             self.next_step = k + 1
             self.inputs.discard_before(C.stamp_ns(k - 1, self.rate_hz))
             self.publish(stamp, estimate)
+
+    def drain_core_events(self):
+        """Events the core queued (Observer.report), under a kind /diagnostics knows."""
+        return [(kind, detail) if kind in D.EVENT_KINDS else ('observer', f'{kind}: {detail}')
+                for kind, detail in drained_events(self.core)]
 
     def publish(self, stamp: int, estimate):
         self._last_stamp_ns = stamp

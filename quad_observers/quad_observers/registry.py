@@ -6,6 +6,9 @@ import importlib
 from .base import Observer
 
 BUILTIN = {
+    'mlnn': 'quad_observers.nn_observer:MLNNObserver',
+    'shlnn': 'quad_observers.nn_observer:SHLNNObserver',
+    'ekf': 'quad_observers.ekf:ExtendedKalmanFilter',
     'smo': 'quad_observers.smo:SlidingModeObserver',
     'truth': 'quad_observers.truth:TruthOracle',
 }
@@ -32,10 +35,15 @@ def load_class(spec: str) -> type:
 
 
 def observer_config(config: dict, name: str) -> dict:
-    """The observer's own section plus what every observer gets (vehicle, rate_hz)."""
+    """The observer's own section plus what every observer gets: `vehicle` (the nominal
+    model's parameters), `rate_hz`, and `sensor` (the sensor datasheet: the plant's
+    measurement-noise section, variance and hold time, which a filter may model)."""
     own = dict(config.get(name, {}))
     own['vehicle'] = config['vehicle']
     own['rate_hz'] = config['run']['rate_hz']
+    own['sensor'] = dict(config['plant']['noise'])
+    own['name'] = name
+    own['seed'] = config['run']['seed']
     return own
 
 

@@ -20,27 +20,18 @@ from quad_plant.dynamics import accelerations
 from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.params import vehicle_params
 
-from .base import Observer
-
-
-def _gains(config, key):
-    values = [float(v) for v in config[key]]
-    if len(values) != 6 or not all(math.isfinite(v) and v >= 0 for v in values):
-        raise ValueError(f'smo.{key} must be 6 non-negative numbers, got {config[key]!r}')
-    return values
+from .base import Observer, config_numbers
 
 
 class SlidingModeObserver(Observer):
     def __init__(self, config: dict, dt: float):
         super().__init__(config, dt)
         self.model = vehicle_params(config['vehicle'])
-        self.l1 = _gains(config, 'l1')
-        self.l2 = _gains(config, 'l2')
-        self.k1 = _gains(config, 'k1')
-        self.k2 = _gains(config, 'k2')
-        self.eps = _gains(config, 'boundary_layer')
-        if any(e <= 0 for e in self.eps):
-            raise ValueError('smo.boundary_layer must be positive')
+        self.l1 = config_numbers(config, 'l1', 6, nonnegative=True)
+        self.l2 = config_numbers(config, 'l2', 6, nonnegative=True)
+        self.k1 = config_numbers(config, 'k1', 6, nonnegative=True)
+        self.k2 = config_numbers(config, 'k2', 6, nonnegative=True)
+        self.eps = config_numbers(config, 'boundary_layer', 6, positive=True)
         self.x = [0.0] * 12
 
     def _reset(self, y0, u0):

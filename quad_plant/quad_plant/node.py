@@ -27,7 +27,8 @@ CONTROLLER_KEY = 'rotor_cmd'
 
 
 class PlantNode(QuadNode):
-    def __init__(self, config: dict):
+    def __init__(self, config: dict, handshake: bool = True):
+        """handshake=False: a subclass adds publishers first, then calls start_handshake()."""
         super().__init__('plant', config)
         run = config['run']
         self.core = Plant(config)
@@ -71,7 +72,8 @@ class PlantNode(QuadNode):
         self.created = time.monotonic()
         self.late_commands = 0
         self.timeouts = 0
-        self.start_handshake()
+        if handshake:
+            self.start_handshake()
         self.create_timer(0.05, self.on_watchdog)
         self.realtime_timer = None
 

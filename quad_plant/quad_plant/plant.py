@@ -213,13 +213,17 @@ class Plant:
 
     @staticmethod
     def _ground_contact(s):
-        """The ground at z = 0 holds the vehicle: no falling through; resting means no sliding."""
+        """The ground at z = 0 holds the vehicle: no falling through; resting on its landing
+        gear means no sliding and no tipping (the gear's reaction torques keep it level and
+        stop its rotation until the thrust lifts it off)."""
         if s[4] < 0.0:
             s[4] = 0.0
             if s[5] < 0.0:
                 s[5] = 0.0
             s[1] = 0.0
             s[3] = 0.0
+            s[6] = s[8] = 0.0                     # level: phi, theta
+            s[7] = s[9] = s[11] = 0.0             # no rotation
 
     def _check_envelope(self, s) -> str | None:
         if not all(math.isfinite(v) for v in s):

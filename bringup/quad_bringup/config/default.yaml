@@ -14,9 +14,10 @@ run:
     timeout_s: 2.0              # wall time the plant waits for a node before dropping it (lockstep)
     startup_timeout_s: 30.0     # wall time allowed for discovery and matching before step 0
     recorder_window_steps: 100  # the plant runs at most this many steps ahead of the recorder
-    observers: [smo]            # observer nodes to start (the truth oracle is added by `truth_oracle`)
+    observers: [mlnn, shlnn, ekf, smo]   # observer nodes to start (+ the truth oracle if `truth_oracle`)
     observer_classes: {}        # name -> MODULE:CLASS for observers that are not built in
     truth_oracle: false         # also start the diagnostic `truth` observer
+    replay_source: ''           # set by `quad replay`: the bag the plant node plays instead of flying
 
 vehicle:
   ros__parameters:
@@ -67,7 +68,7 @@ plant:
 
 controller:
   ros__parameters:
-    feedback: smo               # observer whose estimate feeds the controller
+    feedback: mlnn              # observer whose estimate feeds the controller
     model: nominal              # nominal | case : vehicle parameters the control law uses
     # Table 3: channels x, y, z, phi, theta, psi (k = 1, 3, 5, 7, 9, 11)
     kp: [0.01, 0.002, 5.25, 0.025, 0.025, 0.0002]
@@ -99,3 +100,103 @@ smo:
     k1: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
     k2: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
     boundary_layer: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]   # eps of sat(e/eps)
+
+mlnn:
+  ros__parameters:
+    # The proposed multi-layer NN Luenberger observer, eq. (10)-(18); see
+    # quad_observers/nn_observer.py and README "Neural observers". Section IV.A: 4 sigmoid
+    # hidden layers, inputs U1..U4 and the six output errors. Table 3: delta = 248 ->
+    # beta_i = gamma_i, eta = 300 -> eta_L, K = 0.008 -> K_M.
+    hidden_sizes: [10, 15, 20, 15]
+    input_set: paper            # paper: [U1..U4, e_y] (Section IV.A) | state: [x_hat, U] (eq. 6)
+                                # | controls: [U1..U4]
+    # none: g_hat is the network alone (eq. 10 literally); nominal: g_hat = f_nom(x_hat, u) +
+    # network (the network learns what the nominal model misses). The literal form does not
+    # fly the vehicle as feedback with the paper's inputs (README), so nominal is the default.
+    model_prior: nominal
+    weights: shipped            # shipped (made by `quad train`) | none (small random) | FILE
+    weights_sha256: ''          # filled in when the run is configured; recorded in the bag
+    # F_M is not given in the paper: a double pole per channel (rad/s), chosen by measurement.
+    observer_poles: [5.0, 5.0, 5.0, 3.0, 3.0, 3.0]
+    adapt: true                 # online modified back-propagation, eq. (16)-(18)
+    learning_rate_hidden: 248.0 # beta_i = gamma_i (Table 3 delta)
+    learning_rate_output: 300.0 # eta_L = gamma_L (Table 3 eta)
+    e_modification: 0.008       # K_M (Table 3 K); violates the paper's own condition K_M > 1
+    xi: 1.0                     # xi_M > 0 in prod(|W_j|_F + xi_M)
+    # Time scaling of every learning rate (not given in the paper). 1 = Table 3 per second at
+    # 200 Hz: the estimates leave the envelope the safeguards allow (README); 1e-3 measured.
+    rate_scale: 0.001
+    bias_factor_output_norm: true   # the |b_L| factor of the hidden-bias law (16)
+    max_weight_drift: 1.0       # safeguard: |[W_i b_i] - loaded|_F <= drift * max(|loaded|_F, 1)
+    max_output: [20.0, 20.0, 20.0, 100.0, 100.0, 100.0]   # clamp of the network output
+
+shlnn:
+  ros__parameters:
+    # The single-hidden-layer NN observer of ref. [36] (Abdollahi, Talebi & Patel 2006): the
+    # same observer and update laws with one hidden layer. 60 neurons: 1,026 parameters, as
+    # many as the MLNN's 1,006 (the paper does not size it).
+    hidden_sizes: [60]
+    input_set: paper
+    model_prior: nominal
+    weights: shipped
+    weights_sha256: ''
+    observer_poles: [5.0, 5.0, 5.0, 3.0, 3.0, 3.0]
+    adapt: true
+    learning_rate_hidden: 248.0
+    learning_rate_output: 300.0
+    e_modification: 0.008
+    xi: 1.0
+    rate_scale: 0.001
+    bias_factor_output_norm: true
+    max_weight_drift: 1.0
+    max_output: [20.0, 20.0, 20.0, 100.0, 100.0, 100.0]
+
+ekf:
+  ros__parameters:
+    # Extended Kalman filter on the nominal model with the sensor's held noise as six extra
+    # states (quad_observers/ekf.py; beyond the paper). Channels x, y, z, phi, theta, psi.
+    # Picked by offline replay of 100 s flights (seed 1), case A first, B and C as a check:
+    # q on the accelerations is large on x, y (coloured gusts, which a small q pushes into
+    # phi, theta through the thrust direction) and on z (thrust lag; the mass of cases B, C),
+    # and puts the phi, theta NIS near 1 per channel. The position rows' q and the extra
+    # variance hardly matter below these values (1e-8 extra variance costs 30 % on rates).
+    noise_model: held           # held: renew the noise states at each hold | white: R = variance per step
+    process_noise_accel: [3.0, 3.0, 1.0, 0.1, 0.1, 0.01]   # q on the rate rows, (m/s^2)^2 s, (rad/s^2)^2 s
+    process_noise_pos: [1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8, 1.0e-8]   # q on position/angle rows, m^2/s, rad^2/s
+    initial_std_pos: [1.0, 1.0, 1.0, 0.5, 0.5, 0.5]        # P0 on x, y, z (m), phi, theta, psi (rad)
+    initial_std_rate: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]       # P0 on the rates (m/s, rad/s); rates start at 0
+    extra_measurement_variance: 1.0e-10                    # added to R for conditioning (m^2, rad^2)
+
+training:
+  ros__parameters:
+    # `quad train`: offline training data and back-propagation (see bringup train.py).
+    # Case-A in-process flights; seeds >= 1000000 are reserved for training and refused as
+    # run seeds, so every evaluation is out of sample.
+    case: A
+    seeds: [1000001, 1000002, 1000003, 1000004, 1000005, 1000006, 1000007, 1000008]
+    validation_seeds: [1000009]
+    duration_s: 100.0
+    feedback: smo               # observer flying the data flights (realistic, noisy U)
+    # Excitation: each flight draws its own reference (uniform in these ranges) and wind gain.
+    excitation:
+      xy_step_m: [-2.0, 2.0]
+      climb_to_m: [5.0, 20.0]
+      climb_s: [30.0, 60.0]
+      return_xy_at_s: [20.0, 60.0]
+      wind_gain: [0.0, 1.0]
+    # KIND/INPUT_SET/MODEL_PRIOR entries to train (the configured ones must be among them)
+    variants: [mlnn/paper/nominal, shlnn/paper/nominal, mlnn/paper/none, shlnn/paper/none,
+               mlnn/state/none, mlnn/controls/nominal]
+    target_filter_hz: 0.0       # low-pass of the acceleration target (0: the raw one-step target)
+    epochs: 30                  # round 0: teacher-forced error inputs
+    closed_loop_rounds: 0       # then rounds adding the inputs the observer itself produces
+    round_epochs: 10
+    batch_size: 256
+    learning_rate: 0.003
+    init_seed: 7
+    small:                      # `quad train --small`: a quick recipe for tests
+      seeds: [1000001, 1000002]
+      validation_seeds: [1000009]
+      duration_s: 20.0
+      epochs: 3
+      variants: [mlnn/paper/nominal, shlnn/paper/nominal]

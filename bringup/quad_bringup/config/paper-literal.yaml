@@ -1,5 +1,7 @@
 # The paper's literal values where the default deviates (see README "Paper decisions"):
-# actuator delay T = 0.25 s (Section IV.B), Table 1's drag coefficient d = 7.15e-7 in case A.
+# actuator delay T = 0.25 s (Section IV.B), Table 1's drag coefficient d = 7.15e-7 in case A,
+# the literal /l on U4, and the neural observers as eq. (10) writes them (g_hat = the
+# network alone) with Table 3's learning rates unscaled.
 plant:
   ros__parameters:
     actuator:
@@ -11,3 +13,11 @@ vehicle:
 controller:
   ros__parameters:
     yaw_torque_over_l: true
+mlnn:
+  ros__parameters:
+    model_prior: none
+    rate_scale: 1.0
+shlnn:
+  ros__parameters:
+    model_prior: none
+    rate_scale: 1.0
