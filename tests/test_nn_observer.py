@@ -250,9 +250,28 @@ def test_configuration_pins_the_weights_hash_and_refuses_training_seeds(tmp_path
                       f'mlnn.weights={tmp_path / "nope.json"}'])
 
 
-def test_in_process_flight_reports_observer_events():
-    cfg = resolve(sets=['run.observers=[mlnn,smo]', 'controller.feedback=smo'], duration_s=2.0)
-    record = fly(copy.deepcopy(cfg))
+def test_in_process_flight_reports_observer_events_as_the_graph_does(tmp_path):
+    """A user observer's own event and a non-finite estimate: both reported (in the record
+    and the bag), the NaN estimate not published, the flight goes on."""
+    from quad_bringup.score import score_bag
+    cfg = resolve(sets=['run.observers=[flaky,smo]', 'controller.feedback=smo',
+                        'run.observer_classes.flaky=observer_fixtures:FlakyObserver'],
+                  duration_s=1.0)
+    record = fly(copy.deepcopy(cfg), tmp_path / 'flight')
     assert record.outcome == 'completed'
-    assert record.events == []
-    assert np.all(np.isfinite(record.estimates['mlnn']))
+    kinds = [(k, name, kind) for k, name, kind, _ in record.events]
+    assert kinds == [(2, 'flaky', 'observer'), (4, 'flaky', 'nan')]
+    score = score_bag(tmp_path / 'flight')
+    assert [e['kind'] for e in score['events']] == ['observer', 'nan']
+    assert 'hello: a user event' in score['events'][0]['detail']
+    assert score['mse']['flaky']['n'] == 199                 # step 4 was not published
+
+
+@pytest.mark.parametrize('sets, words', [
+    (['mlnn.hidden_sizes=[10,15]'], 'layer sizes'),
+    (['ekf.noise_model=bogus'], 'noise_model'),
+    (['smo.l1=[1,2]'], 'smo.l1'),
+])
+def test_bad_observer_sections_are_configuration_errors(sets, words):
+    with pytest.raises(ConfigError, match=words):
+        resolve(sets=sets)

@@ -35,6 +35,7 @@ def feedback_flights(tmp_path_factory):
 def test_default_flight_has_every_observer_and_mlnn_feedback(default_flight):
     score = default_flight['score']
     assert score['outcome'] == 'completed', score
+    assert score['feedback'] == 'mlnn'
     assert score['events'] == [], score['events']
     assert set(score['mse']) == set(OBSERVERS) | {'measurement'}
     for name in OBSERVERS:
@@ -72,6 +73,7 @@ def test_bag_records_the_weights_hash_and_observer_health(default_flight):
 def test_each_observer_can_feed_the_controller(feedback_flights, name):
     score = feedback_flights[name]['score']
     assert score['outcome'] == 'completed', score
+    assert score['feedback'] == name
     assert set(score['mse']) == set(OBSERVERS) | {'measurement'}
     assert score['steps'] == int(SHORT_S * 200)
     tracking = score['tracking_rmse']       # measured over [10, 20] s: 0.3 (ekf) to 2.1 m (shlnn)

@@ -1,8 +1,9 @@
 """A SIGKILLed recorder: the flight goes on, the launcher recovers the bag, it scores.
 
-Flush policy (bag.BagWriter): a chunk is closed and flushed when it exceeds 768 KiB or when
-a message's log time is 1 s of sim time past the previous flush, so a bag killed at sim time
-t holds every message stamped up to t - 1 s.
+Flush policy (bag.BagWriter, recorder_node.flush_interval_ns): a chunk is closed and flushed
+when it exceeds 768 KiB or when a message's log time is (1 s - the recorder's allowed lag,
+0.5 s at the defaults) past the previous flush, so a recorder killed when the plant is at sim
+time t leaves every message stamped up to t - 1 s.
 """
 from __future__ import annotations
 
@@ -54,8 +55,10 @@ def test_sigkilled_recorder_leaves_a_recovered_bag_scoring_up_to_t_minus_1s(tmp_
         _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
     finally:
         rclpy.try_shutdown(context=context)
+        if proc.poll() is None:
+            proc.kill()
     assert t_kill >= 6.0
-    assert proc.returncode in (0, 4), err[-3000:]
+    assert proc.returncode == 4, err[-3000:]           # aborted: the record is incomplete
     assert (out / 'flight.raw').is_dir(), 'the raw file is kept'
     score = json.loads((out / 'score.json').read_text())
     truth = score['mse']['smo']

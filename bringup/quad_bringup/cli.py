@@ -51,16 +51,22 @@ def cmd_fly(args) -> int:
           f"{cfg['controller']['feedback']} -> {out}", file=sys.stderr)
     result = launch(cfg, out, show_progress=not args.quiet)
     score_path = out / 'score.json'
+    outcome = result.outcome
     if score_path.exists():
-        print(format_table(json.loads(score_path.read_text())))
+        score = json.loads(score_path.read_text())
+        print(format_table(score))
         _plot(out / 'flight', out / 'plots')
+        if outcome == 'completed' and score['outcome'] != 'completed':
+            outcome = score['outcome']          # the record is incomplete (recorder lost)
+            print(f'quad fly: the flight completed but the bag holds only {score["steps"]} '
+                  f'steps: outcome {outcome}', file=sys.stderr)
     print(f'outcome: {result.outcome}{(" (" + result.reason + ")") if result.reason else ""}; '
           f'{result.sim_s:.2f} sim s in {result.wall_s:.2f} wall s (real-time factor '
           f'{result.real_time_factor:.2f}); run folder {out}', file=sys.stderr)
     if run['mode'] == 'realtime':
         print(f"late commands (held): {result.end_info.get('late_commands', 'unknown')}",
               file=sys.stderr)
-    return EXIT_OUTCOME.get(result.outcome, 4)
+    return EXIT_OUTCOME.get(outcome, 4)
 
 
 def _plot(bag, out_dir) -> list:
@@ -136,10 +142,20 @@ def replay_config(bag, observers: str | None, sets=()) -> dict:
         raise ScoreError(str(exc)) from None
     if not meta or 'config' not in meta:
         raise ScoreError(f'{bag}: no quad_run metadata (not a quadsitl flight): cannot replay')
-    stored = json.loads(meta['config'])['config']
-    names = ([n.strip() for n in observers.split(',') if n.strip()] if observers
-             else [n for n in stored['run']['observers']])
-    rate = float(stored['run']['rate_hz'])
+    try:
+        stored = json.loads(meta['config'])['config']
+        recorded = list(stored['run']['observers'])
+        rate = float(stored['run']['rate_hz'])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ScoreError(f'{bag}: the quad_run record is not a run configuration '
+                         f'({type(exc).__name__}: {exc}): cannot replay') from None
+    controlled = [a for a in sets if a.split('=', 1)[0].strip() in
+                  ('run.observers', 'run.duration_s', 'run.mode', 'run.replay_source',
+                   'run.truth_oracle')]
+    if controlled:
+        raise ConfigError(f'quad replay sets {controlled[0].split("=")[0]} itself; use '
+                          f'--observers to choose the observers')
+    names = [n.strip() for n in observers.split(',') if n.strip()] if observers else recorded
     _, steps, _ = load_source(bag, rate)
     if steps == 0:
         raise ScoreError(f'{bag}: no complete step to replay')
@@ -197,8 +213,12 @@ def cmd_train(args) -> int:
     from .train import train_to_file
     cfg = _config_from_args(args, pin_weights=False)
     out = Path(args.out)
-    sha = train_to_file(cfg, out, small=args.small,
-                        log=lambda text: print(text, file=sys.stderr))
+    try:
+        sha = train_to_file(cfg, out, small=args.small,
+                            log=lambda text: print(text, file=sys.stderr))
+    except (RuntimeError, OSError) as exc:
+        print(f'quad train: {exc}; no weights file written', file=sys.stderr)
+        return 1
     print(f'quad train: wrote {out} (sha256 {sha})')
     return 0
 
@@ -279,7 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=cmd_sweep)
 
     train = sub.add_parser('train', help='generate training data, train the neural observers')
-    config_options(train)
+    config_options(train, case=False)           # training.case says which case flies
     train.add_argument('--small', action='store_true', help='a quick recipe (training.small)')
     train.add_argument('--out', default='weights.json', help='weights file to write')
     train.set_defaults(func=cmd_train)

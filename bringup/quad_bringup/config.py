@@ -84,7 +84,13 @@ def _same_kind(default, value) -> bool:
     return True
 
 
+#: Mappings whose keys are the user's (names -> MODULE:CLASS): any key may be added.
+OPEN_MAPPINGS = {'run.observer_classes'}
+
+
 def _overlay(base: dict, overlay: dict, where: str, strict: bool) -> None:
+    if where in OPEN_MAPPINGS:
+        strict = False
     for key, value in overlay.items():
         path = f'{where}.{key}' if where else str(key)
         if key not in base:
@@ -180,7 +186,22 @@ def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
     validate(resolved)
     if pin_weights:
         record_weights(resolved)
+        check_observers(resolved)
     return resolved
+
+
+def check_observers(cfg: dict) -> None:
+    """Build every observer of the run once, so a bad observer section (or an unknown
+    observer) is a configuration error now, not a node dying at start-up."""
+    from quad_observers.registry import load_class, observer_config
+    classes = cfg['run']['observer_classes']
+    dt = 1.0 / float(cfg['run']['rate_hz'])
+    for name in active_observers(cfg):
+        try:
+            load_class(classes.get(name, name))(observer_config(cfg, name), dt)
+        except (ValueError, KeyError, TypeError) as exc:
+            detail = f'missing key {exc}' if isinstance(exc, KeyError) else str(exc)
+            raise ConfigError(f'observer {name!r}: {detail}') from None
 
 
 #: Seeds from here up are reserved for `quad train` data flights (never a run's seed).
@@ -197,6 +218,8 @@ def record_weights(cfg: dict) -> None:
         if not isinstance(source, str) or source == 'none':
             continue
         path = resolve_path(source)
+        if source != 'shipped':
+            section['weights'] = str(path)         # the bag records where it was
         if not path.is_file():
             raise ConfigError(f'{name}.weights: file not found: {path} (make one with '
                               f'`quad train --out FILE`, or set {name}.weights: none)')

@@ -75,8 +75,7 @@ class _Wire:
     def event(self, node: str, kind: str, stamp: int, detail: str):
         """An event as the node would publish it on /diagnostics."""
         if self.writer is not None:
-            status = D.event_status(node, kind if kind in D.EVENT_KINDS else 'observer',
-                                    stamp, detail)
+            status = D.event_status(node, kind, stamp, detail)
             self.send(T.DIAGNOSTICS, D.diagnostic_array(stamp, [status]), stamp)
 
     def close(self):
@@ -109,56 +108,74 @@ def fly(cfg: dict, bag_dir=None) -> FlightRecord:
     est = {name: [] for name in names}
     events = []
     outcome, reason = 'completed', ''
-    for k in range(n_steps):
-        stamp = C.stamp_ns(k, rate)
-        # plant -> observers, recorder
-        y = C.msg_to_measurement(wire.send(
-            T.MEASUREMENT, C.measurement_to_msg(sample.measurement, stamp, noise_variance), stamp))
-        truth = C.odometry_to_state(wire.send(T.TRUTH, C.state_to_odometry(sample.state, stamp),
-                                              stamp))
-        wire.send(T.WIND, C.wind_to_msg(sample.wind, stamp), stamp)
-        wire.send(T.ROTOR_SPEEDS, C.rotors_to_joint_state(sample.rotor_speeds, sample.thrusts,
-                                                          stamp), stamp)
-        wire.send(T.CLOCK, C.clock_msg(stamp), stamp)
-        # observers -> controller, recorder
-        estimates = {}
-        for name, obs in observers.items():
-            if obs.uses_truth:
-                value = obs.estimate_from_truth(truth)
-            else:
-                if k == 0:
-                    obs.start_step = 0
-                    obs.reset(y, u_prev)
-                value = obs.step(y, u_prev, dt)
-                for kind, detail in drained_events(obs):
-                    events.append((k, name, kind, detail))
-                    wire.event(name, kind, stamp, f'step {k}: {detail}')
-            estimates[name] = C.odometry_to_state(wire.send(
-                T.estimate_topic(name), C.state_to_odometry(value, stamp), stamp))
-        # controller -> plant, observers, recorder
-        out = controller.step(k / rate, estimates[feedback])     # t_k as the node computes it
-        cmd = C.joint_state_to_rotors(wire.send(T.ROTOR_CMD, C.rotors_to_joint_state(
-            out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model), stamp), stamp))
-        control = C.wrench_to_control(wire.send(T.CONTROL, C.control_to_wrench(out.U, stamp),
-                                                stamp))
-        reference = C.odometry_to_state(wire.send(
-            T.REFERENCE, C.state_to_odometry(out.reference, stamp), stamp))
-        for key, value in (('truth', truth), ('measurement', y), ('wind', sample.wind),
-                           ('rotor_speeds', sample.rotor_speeds), ('rotor_cmd', cmd),
-                           ('control', control), ('reference', reference)):
-            rec[key].append(value)
-        for name in names:
-            est[name].append(estimates[name])
-        if k == n_steps - 1:
-            break
-        sample = plant.step(cmd)
-        u_prev = control
-        if sample.violation:
-            outcome, reason = 'diverged', sample.violation
-            wire.event('plant', 'diverged', C.stamp_ns(k + 1, rate),
-                       f'step {k + 1}: {sample.violation}')
-            break
-    wire.close()
+    last_feedback = None
+    try:
+        for k in range(n_steps):
+            stamp = C.stamp_ns(k, rate)
+            # plant -> observers, recorder
+            y = C.msg_to_measurement(wire.send(
+                T.MEASUREMENT, C.measurement_to_msg(sample.measurement, stamp, noise_variance), stamp))
+            truth = C.odometry_to_state(wire.send(T.TRUTH, C.state_to_odometry(sample.state, stamp),
+                                                  stamp))
+            wire.send(T.WIND, C.wind_to_msg(sample.wind, stamp), stamp)
+            wire.send(T.ROTOR_SPEEDS, C.rotors_to_joint_state(sample.rotor_speeds, sample.thrusts,
+                                                              stamp), stamp)
+            wire.send(T.CLOCK, C.clock_msg(stamp), stamp)
+            # observers -> controller, recorder
+            estimates = {}
+            for name, obs in observers.items():
+                if getattr(obs, 'uses_truth', False):
+                    value = np.asarray(obs.estimate_from_truth(truth.copy()), dtype=float)
+                else:
+                    if k == 0:
+                        obs.start_step = 0
+                        obs.reset(y.copy(), u_prev.copy())
+                    value = np.asarray(obs.step(y.copy(), u_prev.copy(), dt), dtype=float)
+                    for kind, detail in drained_events(obs):
+                        if kind not in D.EVENT_KINDS:       # as the observer node maps them
+                            kind, detail = 'observer', f'{kind}: {detail}'
+                        events.append((k, name, kind, detail))
+                        wire.event(name, kind, stamp, f'step {k}: {detail}')
+                if value.shape != (12,) or not np.all(np.isfinite(value)):
+                    # The node does not publish it; the controller holds the last estimate.
+                    detail = (f'step {k}: the observer returned a non-finite or mis-sized '
+                              f'estimate {value.tolist()}; not published')
+                    events.append((k, name, 'nan', detail))
+                    wire.event(name, 'nan', stamp, detail)
+                    estimates[name] = np.full(12, np.nan)
+                    continue
+                estimates[name] = C.odometry_to_state(wire.send(
+                    T.estimate_topic(name), C.state_to_odometry(value, stamp), stamp))
+            # controller -> plant, observers, recorder
+            if np.all(np.isfinite(estimates[feedback])):
+                last_feedback = estimates[feedback]
+            if last_feedback is None:
+                raise RuntimeError(f'the feedback observer {feedback!r} gave no finite '
+                                   f'estimate at step {k}')
+            out = controller.step(k / rate, last_feedback)     # t_k as the node computes it
+            cmd = C.joint_state_to_rotors(wire.send(T.ROTOR_CMD, C.rotors_to_joint_state(
+                out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model), stamp), stamp))
+            control = C.wrench_to_control(wire.send(T.CONTROL, C.control_to_wrench(out.U, stamp),
+                                                    stamp))
+            reference = C.odometry_to_state(wire.send(
+                T.REFERENCE, C.state_to_odometry(out.reference, stamp), stamp))
+            for key, value in (('truth', truth), ('measurement', y), ('wind', sample.wind),
+                               ('rotor_speeds', sample.rotor_speeds), ('rotor_cmd', cmd),
+                               ('control', control), ('reference', reference)):
+                rec[key].append(value)
+            for name in names:
+                est[name].append(estimates[name])
+            if k == n_steps - 1:
+                break
+            sample = plant.step(cmd)
+            u_prev = control
+            if sample.violation:
+                outcome, reason = 'diverged', sample.violation
+                wire.event('plant', 'diverged', C.stamp_ns(k + 1, rate),
+                           f'step {k + 1}: {sample.violation}')
+                break
+    finally:
+        wire.close()
     n = len(rec['truth'])
     return FlightRecord(t=np.arange(n) * dt, **{k: np.array(v) for k, v in rec.items()},
                         estimates={k: np.array(v) for k, v in est.items()},

@@ -50,6 +50,8 @@ class PlayerNode(PlantNode):
             raise ValueError(f"{config['run']['replay_source']}: no step has every played topic "
                              f'({", ".join(PLAYED)})')
         self.controller_in_barrier = False
+        self.destroy_subscription(self.rotor_cmd_subscription)   # the player plays commands
+        self.created = time.monotonic()        # the start-up timeout counts from here
         self.raw_publishers = {T.MEASUREMENT: self.pub_measurement, T.TRUTH: self.pub_truth,
                                T.WIND: self.pub_wind, T.ROTOR_SPEEDS: self.pub_rotors,
                                T.CLOCK: self.pub_clock, T.ROTOR_CMD: self.publisher(T.ROTOR_CMD),

@@ -191,7 +191,8 @@ class FlightData:
         series = lambda values: dict(zip(stamps, np.asarray(values)))  # noqa: E731
         data.truth, data.measurement = series(record.truth), series(record.measurement)
         data.reference, data.control = series(record.reference), series(record.control)
-        data.estimates = {name: series(values) for name, values in record.estimates.items()}
+        data.estimates = {name: {s: v for s, v in series(values).items() if np.all(np.isfinite(v))}
+                          for name, values in record.estimates.items()}   # unpublished: NaN
         data.events = [{'t': k / cfg['run']['rate_hz'], 'kind': kind, 'detail': f'{name}: {detail}'}
                        for k, name, kind, detail in record.events]
         if record.outcome == 'diverged':

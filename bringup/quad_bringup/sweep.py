@@ -30,6 +30,8 @@ def run_folder_name(case: str, seed: int, feedback: str) -> str:
 def fly_run(cfg: dict, out_dir, engine: str) -> dict:
     """One flight into a run folder (the SPEC's layout); returns its score."""
     out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()):
+        raise FileExistsError(f'{out_dir} exists already: choose a new --out')
     if engine == 'graph':
         # Its own process: the launcher's signal handling and its children's parent-death
         # signal need a main thread (a Dask task runs in a worker thread).
@@ -40,9 +42,8 @@ def fly_run(cfg: dict, out_dir, engine: str) -> dict:
                                '--config', str(config_file), '--out', str(out_dir)],
                               capture_output=True, text=True)
         config_file.unlink()
-        if not (out_dir / 'score.json').exists():
-            raise RuntimeError(f'flight exited {proc.returncode} without a score: '
-                               f'{proc.stderr[-2000:]}')
+        if proc.returncode not in (0, 3, 4) or not (out_dir / 'score.json').exists():
+            raise RuntimeError(f'flight exited {proc.returncode}: {proc.stderr[-2000:]}')
     elif engine == 'inprocess':
         from .inprocess import fly
         from .launcher import run_metadata
@@ -79,12 +80,15 @@ def sweep_task(job: dict) -> dict:
 
 def _seeds(text: str) -> list[int]:
     seeds = []
-    for part in str(text).split(','):
-        if '-' in part:
-            a, b = part.split('-', 1)
-            seeds.extend(range(int(a), int(b) + 1))
-        elif part.strip():
-            seeds.append(int(part))
+    try:
+        for part in str(text).split(','):
+            if '-' in part:
+                a, b = part.split('-', 1)
+                seeds.extend(range(int(a), int(b) + 1))
+            elif part.strip():
+                seeds.append(int(part))
+    except ValueError:
+        raise ConfigError(f'--seeds expects e.g. 1-20 or 1,3,5, got {text!r}') from None
     if not seeds:
         raise ConfigError(f'--seeds: no seeds in {text!r}')
     return seeds

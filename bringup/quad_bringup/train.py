@@ -140,9 +140,24 @@ def fold_output_normalisation(network: Network, mean, scale) -> None:
     out.b = out.b * scale + mean
 
 
+def check_variants(cfg: dict, recipe: dict) -> None:
+    """Every variant's observer section builds (poles, sizes, gains) before minutes of data."""
+    from quad_observers.nn_observer import NeuralLuenbergerObserver
+    from quad_observers.registry import observer_config
+    for variant in recipe['variants']:
+        kind, input_set, prior = parse_variant(variant)
+        section = dict(observer_config(cfg, kind), input_set=input_set, model_prior=prior,
+                       weights='none')
+        try:
+            NeuralLuenbergerObserver(section, 1.0 / float(cfg['run']['rate_hz']))
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f'training variant {variant}: {exc}') from None
+
+
 def run_training(cfg: dict, small: bool = False, log=print) -> dict:
     """Generate the data, train every variant; returns the weights document."""
     recipe = training_recipe(cfg, small)
+    check_variants(cfg, recipe)
     dt = 1.0 / float(cfg['run']['rate_hz'])
     flights = {}
     for seed in list(recipe['seeds']) + list(recipe['validation_seeds']):

@@ -143,7 +143,8 @@ class NeuralLuenbergerObserver(Observer):
         self.entry = f'{self.kind}/{self.input_set}/{self.model_prior}'
         source = config['weights']
         if trained is not None:
-            self.network, self.input_mean, self.input_scale = trained
+            network, self.input_mean, self.input_scale = trained
+            self.network = network.copy()
             self.weights_info = {'source': 'training'}
         elif source == 'none':                   # "small random numbers" (Section IV.A)
             self.network = Network.random(sizes, random_stream(int(config.get('seed', 0)),

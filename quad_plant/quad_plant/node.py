@@ -47,7 +47,7 @@ class PlantNode(QuadNode):
         self.pub_end = self.publisher(T.SYNC_END, String)
 
         self.commands = StampMatcher(capacity=4 * self.window + 16)
-        self.subscription(T.ROTOR_CMD, self.on_rotor_cmd)
+        self.rotor_cmd_subscription = self.subscription(T.ROTOR_CMD, self.on_rotor_cmd)
         # The barrier only needs the estimates' stamps: raw subscriptions, no deserialisation.
         self.waiting_for = set(self.observer_names)        # observers in the barrier
         self.observer_step = {name: -1 for name in self.observer_names}
