@@ -84,3 +84,24 @@ def test_graph_and_inprocess_engines_give_identical_scores(source, tmp_path):
         assert inprocess[key] == graph[key], key
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['runs'] == {'A-1-mlnn': 'completed'}
+
+
+def test_sweep_on_an_existing_scheduler_keeps_every_run_folder(tmp_path):
+    """`--scheduler ADDRESS`: a cluster the user started (here a LocalCluster on 127.0.0.1);
+    the workers return the run folders' files, the client writes them."""
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address=None) as cluster:
+        out = tmp_path / 'sweep'
+        proc = quad('sweep', '--cases', 'A', '--seeds', '1,2', '--feedback', 'smo',
+                    '--observers', 'smo', '--duration', '2', '--engine', 'inprocess',
+                    '--scheduler', cluster.scheduler_address, '--out', out, '--quiet')
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ('A-1-smo', 'A-2-smo'):
+        score = json.loads((out / name / 'score.json').read_text())
+        assert score['seed'] == int(name.split('-')[1]) and score['steps'] == 400
+        assert (out / name / 'flight' / 'metadata.yaml').is_file()
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['runs'] == {'A-1-smo': 'completed', 'A-2-smo': 'completed'}
+    assert summary['mse']['A']['smo']['x']['n'] == 2
+    assert '| x' in (out / 'table.md').read_text()
