@@ -6,6 +6,7 @@ import datetime as _dt
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 from .config import ConfigError, resolve, to_parameter_file
@@ -204,6 +205,69 @@ def cmd_sweep(args) -> int:
     return 1 if sweep['failures'] else 0
 
 
+def live_run(run_dir) -> Path:
+    """--run DIR, or the newest run folder under runs/ whose graph is live."""
+    if run_dir:
+        folder = Path(run_dir)
+        if not (folder / 'graph.json').is_file():
+            raise ConfigError(f'--run {folder}: no graph.json (not a run folder)')
+        return folder
+    candidates = sorted(Path('runs').glob('*/graph.json'), key=lambda p: p.stat().st_mtime,
+                        reverse=True)
+    for graph in candidates:
+        try:
+            if json.loads(graph.read_text()).get('live'):
+                return graph.parent
+        except (OSError, ValueError):
+            continue
+    raise ConfigError('no live run under runs/: give --run DIR')
+
+
+def cmd_switch(args) -> int:
+    """Set the running controller's `feedback` parameter through its parameter service."""
+    import rclpy
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from .domain import apply_to_this_process
+    folder = live_run(args.run)
+    graph = json.loads((folder / 'graph.json').read_text())
+    if not graph.get('live'):
+        print(f'quad switch: the run in {folder} is not live', file=sys.stderr)
+        return 1
+    apply_to_this_process(graph['domain_id'], graph.get('run_id', 'switch'))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=graph['domain_id'])
+    try:
+        node = rclpy.create_node('quad_switch', context=context)
+        client = node.create_client(SetParameters, '/controller/set_parameters')
+        if not client.wait_for_service(timeout_sec=10.0):
+            print('quad switch: the controller does not answer (no parameter service)',
+                  file=sys.stderr)
+            return 1
+        request = SetParameters.Request(parameters=[Parameter(
+            name='feedback', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                  string_value=args.name))])
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        future = client.call_async(request)
+        deadline = time.monotonic() + 10.0
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        if not future.done():
+            print('quad switch: no answer from the controller within 10 s', file=sys.stderr)
+            return 1
+        result = future.result().results[0]
+    finally:
+        rclpy.try_shutdown(context=context)
+    if not result.successful:
+        print(f'quad switch: refused: {result.reason}', file=sys.stderr)
+        return 1
+    print(f'quad switch: the controller takes {args.name} at its next step')
+    return 0
+
+
 def cmd_config_show(args) -> int:
     print(to_parameter_file(_config_from_args(args)), end='')
     return 0
@@ -280,6 +344,11 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument('--out', help='run folder (default runs/<timestamp>)')
     replay.add_argument('--quiet', action='store_true')
     replay.set_defaults(func=cmd_replay)
+
+    switch = sub.add_parser('switch', help='change which observer feeds the running controller')
+    switch.add_argument('name', metavar='NAME')
+    switch.add_argument('--run', help='run folder (default: the newest live run under runs/)')
+    switch.set_defaults(func=cmd_switch)
 
     sweep = sub.add_parser('sweep', help='many flights on Dask, one summary')
     config_options(sweep, case=False)

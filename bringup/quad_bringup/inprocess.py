@@ -108,7 +108,6 @@ def fly(cfg: dict, bag_dir=None) -> FlightRecord:
     est = {name: [] for name in names}
     events = []
     outcome, reason = 'completed', ''
-    last_feedback = None
     try:
         for k in range(n_steps):
             stamp = C.stamp_ns(k, rate)
@@ -147,12 +146,23 @@ def fly(cfg: dict, bag_dir=None) -> FlightRecord:
                 estimates[name] = C.odometry_to_state(wire.send(
                     T.estimate_topic(name), C.state_to_odometry(value, stamp), stamp))
             # controller -> plant, observers, recorder
-            if np.all(np.isfinite(estimates[feedback])):
-                last_feedback = estimates[feedback]
-            if last_feedback is None:
-                raise RuntimeError(f'the feedback observer {feedback!r} gave no finite '
-                                   f'estimate at step {k}')
-            out = controller.step(k / rate, last_feedback)     # t_k as the node computes it
+            if not np.all(np.isfinite(estimates[feedback])):
+                # as the controller node: fall back to the first observer that has step k
+                order = [n for n in cfg['controller']['fallback_order'] if n in names] + names
+                usable = [n for n in dict.fromkeys(order) if n != feedback
+                          and np.all(np.isfinite(estimates[n]))]
+                if not usable:
+                    raise RuntimeError(f'no observer has a finite estimate at step {k}')
+                # (the node does not publish a non-finite estimate: the controller's
+                # fallback timeout is what the graph sees)
+                detail = (f'{feedback} -> {usable[0]} at step {k}: {feedback} delivered no '
+                          f"estimate for step {k} within {cfg['controller']['fallback_timeout_s']}"
+                          f' s of another observer')
+                feedback = usable[0]
+                wire.send(T.FEEDBACK, String(data=feedback), stamp)
+                events.append((k, 'controller', 'fallback', detail))
+                wire.event('controller', 'fallback', stamp, detail)
+            out = controller.step(k / rate, estimates[feedback])     # t_k as the node does
             cmd = C.joint_state_to_rotors(wire.send(T.ROTOR_CMD, C.rotors_to_joint_state(
                 out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model), stamp), stamp))
             control = C.wrench_to_control(wire.send(T.CONTROL, C.control_to_wrench(out.U, stamp),

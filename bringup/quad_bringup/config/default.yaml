@@ -68,7 +68,11 @@ plant:
 
 controller:
   ros__parameters:
-    feedback: mlnn              # observer whose estimate feeds the controller
+    feedback: mlnn              # observer whose estimate feeds the controller (`quad switch` changes it)
+    # When the feedback observer publishes a non-finite estimate, or is this long (wall s)
+    # behind another observer, the controller falls back to the first of these that runs.
+    fallback_order: [mlnn, shlnn, ekf, smo]
+    fallback_timeout_s: 1.0
     model: nominal              # nominal | case : vehicle parameters the control law uses
     # Table 3: channels x, y, z, phi, theta, psi (k = 1, 3, 5, 7, 9, 11)
     kp: [0.01, 0.002, 5.25, 0.025, 0.025, 0.0002]
