@@ -44,7 +44,10 @@ def test_sigterm_mid_flight_leaves_no_process_and_a_readable_bag(tmp_path):
 
 
 def test_realtime_flight_counts_late_commands(tmp_path):
-    run = fly(tmp_path / 'rt', '--realtime', '--duration', '5')
+    # SMO only: with all four observers and MLNN feedback, 2 cores cannot keep 200 Hz and
+    # the held commands lose the vehicle (measured: diverged at 1.37 s).
+    run = fly(tmp_path / 'rt', '--realtime', '--duration', '5', '--observers', 'smo',
+              '--feedback', 'smo')
     score = run['score']
     assert score['outcome'] == 'completed', score
     assert score['steps'] == 1000

@@ -55,7 +55,9 @@ def _wait_sim_time(domain_id, seconds):
 
 def test_switch_mid_flight_and_refusals(tmp_path):
     out = tmp_path / 'run'
-    proc, graph = _start(out, '--duration', '12', '--observers', 'mlnn,ekf,smo')
+    # 30 s: the `quad switch` process itself takes seconds to start and discover the
+    # controller while the flight goes on; the request must land before the end.
+    proc, graph = _start(out, '--duration', '30', '--observers', 'mlnn,ekf,smo')
     try:
         t_switch = _wait_sim_time(graph['domain_id'], 4.0)
         refused = quad('switch', 'nosuch', '--run', out, check=False)
@@ -69,13 +71,13 @@ def test_switch_mid_flight_and_refusals(tmp_path):
             proc.kill()
     assert proc.returncode == 0, err[-3000:]
     score = json.loads((out / 'score.json').read_text())
-    assert score['outcome'] == 'completed' and score['steps'] == 2400
+    assert score['outcome'] == 'completed' and score['steps'] == 6000
     switches = [e for e in score['events'] if e['kind'] == 'switch']
     assert len(switches) == 1 and 'mlnn -> ekf' in switches[0]['detail'], score['events']
     assert switches[0]['t'] >= t_switch - 0.5
     msgs, _ = read_bag_rosbags(out / 'flight')
     assert [m.data for _, m in msgs[T.FEEDBACK]] == ['mlnn', 'ekf']
-    assert len(msgs[T.CONTROL]) == 2400          # no step lost at the switch
+    assert len(msgs[T.CONTROL]) == 6000          # no step lost at the switch
     assert all(np.isfinite(m.wrench.force.z) for _, m in msgs[T.CONTROL])
     assert leftover_pids(out) == []
 

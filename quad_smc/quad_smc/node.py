@@ -84,7 +84,9 @@ class ControllerNode(QuadNode):
                 return SetParametersResult(
                     successful=False, reason=f'unknown observer {name!r}: the observers of '
                                              f'this run are {self.observer_names}')
-            if self.latest_step[name] < self.next_step - 1:
+            # Publishing: an estimate within the last 0.1 s of steps (each observer's
+            # messages reach the controller on their own; a few steps of lag are normal).
+            if self.latest_step[name] < self.next_step - max(5, int(self.rate_hz * 0.1)):
                 return SetParametersResult(
                     successful=False, reason=f'{name} is not publishing (its latest '
                                              f'estimate is for step {self.latest_step[name]}, '
