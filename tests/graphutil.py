@@ -79,3 +79,42 @@ def odom_position(m):
 def tilt_of(m) -> float:
     q = m.pose.pose.orientation
     return float(np.arccos(np.clip(1.0 - 2.0 * (q.x ** 2 + q.y ** 2), -1.0, 1.0)))
+
+
+def start_flight(out: Path, *args):
+    """`quad fly` in the background; returns (process, graph.json) once the graph is live."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
+                             '--out', str(out), *args], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    graph = out / 'graph.json'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (graph.exists() and
+                                               json.loads(graph.read_text()).get('topics')):
+        time.sleep(0.1)
+    return proc, json.loads(graph.read_text())
+
+
+def wait_sim_time(domain_id: int, seconds: float) -> float:
+    """Block until the graph's /clock passes `seconds` (a hang watchdog, not a speed claim)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+
+    from quad_msgs_py import topics as T
+    from quad_msgs_py.qos import STEP_QOS
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    latest = [0.0]
+    try:
+        node = rclpy.create_node('clock_watch', context=context)
+        node.create_subscription(Clock, T.CLOCK, lambda m: latest.__setitem__(
+            0, m.clock.sec + m.clock.nanosec * 1e-9), STEP_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and latest[0] < seconds:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        rclpy.try_shutdown(context=context)
+    return latest[0]

@@ -10,51 +10,21 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
-import time
 
-from graphutil import HANG_WATCHDOG_S, leftover_pids, read_bag_rosbags
+from graphutil import (HANG_WATCHDOG_S, leftover_pids, read_bag_rosbags, start_flight,
+                       wait_sim_time)
 
 from quad_msgs_py import topics as T
 
 
 def test_sigkilled_recorder_leaves_a_recovered_bag_scoring_up_to_t_minus_1s(tmp_path):
-    import rclpy
-    from rosgraph_msgs.msg import Clock
-
-    from quad_msgs_py.qos import STEP_QOS
-
     out = tmp_path / 'run'
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
-                             '--duration', '15', '--observers', 'smo', '--feedback', 'smo',
-                             '--out', str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    graph = out / 'graph.json'
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (graph.exists() and
-                                               json.loads(graph.read_text()).get('topics')):
-        time.sleep(0.1)
-    info = json.loads(graph.read_text())
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=info['domain_id'])
-    latest = [0]
+    proc, info = start_flight(out, '--duration', '15', '--observers', 'smo', '--feedback', 'smo')
     try:
-        node = rclpy.create_node('clock_watch', context=context)
-        node.create_subscription(Clock, T.CLOCK, lambda m: latest.__setitem__(
-            0, m.clock.sec * 10 ** 9 + m.clock.nanosec), STEP_QOS)
-        from rclpy.executors import SingleThreadedExecutor
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        wait = time.monotonic() + 120
-        while time.monotonic() < wait and latest[0] < 6 * 10 ** 9:
-            executor.spin_once(timeout_sec=0.05)
-        t_kill = latest[0] / 1e9
+        t_kill = wait_sim_time(info['domain_id'], 6.0)
         os.kill(info['nodes']['recorder']['pid'], signal.SIGKILL)
         _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
     finally:
-        rclpy.try_shutdown(context=context)
         if proc.poll() is None:
             proc.kill()
     assert t_kill >= 6.0

@@ -5,61 +5,22 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 
-from graphutil import HANG_WATCHDOG_S, leftover_pids, quad, read_bag_rosbags
+from graphutil import (HANG_WATCHDOG_S, leftover_pids, quad, read_bag_rosbags,
+                       start_flight, wait_sim_time)
 
 from quad_msgs_py import topics as T
-
-
-def _start(out, *args):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
-                             '--out', str(out), *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    graph = out / 'graph.json'
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (graph.exists() and
-                                               json.loads(graph.read_text()).get('topics')):
-        time.sleep(0.1)
-    return proc, json.loads(graph.read_text())
-
-
-def _wait_sim_time(domain_id, seconds):
-    """Block until the graph's /clock passes `seconds` (a hang watchdog, not a speed claim)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
-
-    from quad_msgs_py.qos import STEP_QOS
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    latest = [0.0]
-    try:
-        node = rclpy.create_node('clock_watch', context=context)
-        node.create_subscription(Clock, T.CLOCK, lambda m: latest.__setitem__(
-            0, m.clock.sec + m.clock.nanosec * 1e-9), STEP_QOS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline and latest[0] < seconds:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        rclpy.try_shutdown(context=context)
-    return latest[0]
 
 
 def test_switch_mid_flight_and_refusals(tmp_path):
     out = tmp_path / 'run'
     # 30 s: the `quad switch` process itself takes seconds to start and discover the
     # controller while the flight goes on; the request must land before the end.
-    proc, graph = _start(out, '--duration', '30', '--observers', 'mlnn,ekf,smo')
+    proc, graph = start_flight(out, '--duration', '30', '--observers', 'mlnn,ekf,smo')
     try:
-        t_switch = _wait_sim_time(graph['domain_id'], 4.0)
+        t_switch = wait_sim_time(graph['domain_id'], 4.0)
         refused = quad('switch', 'nosuch', '--run', out, check=False)
         assert refused.returncode == 1
         assert 'unknown observer' in refused.stderr
@@ -84,9 +45,9 @@ def test_switch_mid_flight_and_refusals(tmp_path):
 
 def test_sigkill_of_the_feedback_observer_falls_back_and_flies_on(tmp_path):
     out = tmp_path / 'run'
-    proc, graph = _start(out, '--duration', '12', '--observers', 'mlnn,ekf,smo')
+    proc, graph = start_flight(out, '--duration', '12', '--observers', 'mlnn,ekf,smo')
     try:
-        t_kill = _wait_sim_time(graph['domain_id'], 4.0)
+        t_kill = wait_sim_time(graph['domain_id'], 4.0)
         os.kill(graph['nodes']['mlnn']['pid'], signal.SIGKILL)
         _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
     finally:
