@@ -43,18 +43,27 @@ def test_sigterm_mid_flight_leaves_no_process_and_a_readable_bag(tmp_path):
     assert 0 < len(msgs[T.TRUTH]) < 60 * 200
 
 
-def test_realtime_flight_counts_late_commands(tmp_path):
-    # SMO only: with all four observers and MLNN feedback, 2 cores cannot keep 200 Hz and
-    # the held commands lose the vehicle (measured: diverged at 1.37 s).
-    run = fly(tmp_path / 'rt', '--realtime', '--duration', '5', '--observers', 'smo',
-              '--feedback', 'smo')
+def test_realtime_60_s_flight_counts_and_reports_late_commands(tmp_path):
+    """Realtime, every observer, 60 s: the plant holds each late command and counts it; the
+    count is in score.json (`plant`), in the CLI's report, and in the plant's 1 Hz health
+    in the bag, non-decreasing. EKF feedback: the flight must survive the held commands of
+    a loaded 2-core machine to be scored at all."""
+    import re
+
+    from quad_msgs_py.diagnostics import parse_health
+    run = fly(tmp_path / 'rt', '--realtime', '--duration', '60', '--feedback', 'ekf')
     score = run['score']
     assert score['outcome'] == 'completed', score
-    assert score['steps'] == 1000
-    import re
-    late = re.search(r'late commands \(held\): (\d+)', run['proc'].stderr)
-    assert late is not None, run['proc'].stderr
-    assert 0 <= int(late.group(1)) < 1000
+    assert score['steps'] == 12000
+    late = score['plant']['late_commands']
+    printed = re.search(r'late commands \(held\): (\d+)', run['proc'].stderr)
+    assert printed is not None and int(printed.group(1)) == late, run['proc'].stderr
+    assert 0 <= late < 12000 and score['plant']['timeouts'] == 0
+    msgs, _ = read_bag_rosbags(run['out'] / 'flight')
+    counts = [int(h['values']['late_commands']) for _, m in msgs[T.DIAGNOSTICS]
+              for h in map(parse_health, m.status) if h and h['node'] == 'plant']
+    assert len(counts) >= 60 and counts == sorted(counts) and counts[-1] == late
+    assert leftover_pids(run['out']) == []
 
 
 def test_paper_literal_delay_ends_with_a_clear_outcome(tmp_path):

@@ -158,7 +158,7 @@ def test_qos_profiles():
         assert p.durability == durability
     check(q.STEP_QOS, 1000, DurabilityPolicy.VOLATILE)
     check(q.LATCHED_QOS, 64, DurabilityPolicy.TRANSIENT_LOCAL)
-    check(q.DIAGNOSTICS_QOS, 100, DurabilityPolicy.VOLATILE)
+    check(q.DIAGNOSTICS_QOS, 1000, DurabilityPolicy.VOLATILE)
     check(q.SYNC_QOS, 10, DurabilityPolicy.VOLATILE)
     for topic, _ in t.per_step_topics(['smo']):
         assert q.qos_for(topic) is q.STEP_QOS, topic
@@ -177,7 +177,7 @@ INF = {'sec': 9223372036, 'nsec': 854775807}
 @pytest.mark.parametrize('profile,hist,depth,rel,dur', [
     (q.STEP_QOS, 'keep_last', 1000, 'reliable', 'volatile'),
     (q.LATCHED_QOS, 'keep_last', 64, 'reliable', 'transient_local'),
-    (q.DIAGNOSTICS_QOS, 'keep_last', 100, 'reliable', 'volatile'),
+    (q.DIAGNOSTICS_QOS, 'keep_last', 1000, 'reliable', 'volatile'),
     (q.SYNC_QOS, 'keep_last', 10, 'reliable', 'volatile'),
 ])
 def test_offered_qos_yaml(profile, hist, depth, rel, dur):

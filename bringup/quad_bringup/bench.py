@@ -6,7 +6,10 @@ in-process engine stepping the same core classes (the compute floor). Measured: 
 observer core's cost per update (relative to the SMO's), the lockstep real-time factor of
 plant + controller + SMO + recorder, the cost of each added observer node, the time to
 score a bag against the time rosbags alone needs to read it, and sweep throughput for both
-engines on 1 and 2 Dask workers (LocalCluster on 127.0.0.1). Nothing here is asserted; tests never assert speed.
+engines on 1 and 2 Dask workers (LocalCluster on 127.0.0.1), and the fault latencies:
+wall time from a SIGKILL of the feedback observer to the controller's fallback and to the
+plant's lockstep timeout, against their configured timeouts (`quad bench --faults` alone).
+Nothing here is asserted; tests never assert speed.
 """
 from __future__ import annotations
 
@@ -179,7 +182,119 @@ def sweep_throughput(engine: str, workers: int, flights: int, duration_s: float)
     return result['sim_s'] / result['wall_s']
 
 
+def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
+    """SIGKILL the feedback observer (smo; ekf beside it) of a live graph at sim time
+    kill_at_s; wall seconds from the kill to the controller's fallback (/quad/feedback) and,
+    in lockstep, to the plant's timeout event for it; steps the plant went on meanwhile."""
+    import signal
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from quad_msgs_py import topics as T
+    from quad_msgs_py.diagnostics import parse_event
+    from quad_msgs_py.qos import qos_for
+
+    with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
+        out = Path(tmp) / 'run'
+        argv = [sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet', '--out', str(out),
+                '--duration', str(kill_at_s + 8.0), '--observers', 'smo,ekf', '--feedback', 'smo']
+        if mode == 'realtime':
+            argv.append('--realtime')
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        try:
+            graph_path = out / 'graph.json'
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not (
+                    graph_path.exists() and json.loads(graph_path.read_text()).get('topics')):
+                time.sleep(0.05)
+            graph = json.loads(graph_path.read_text())
+            apply_to_this_process(graph['domain_id'], graph['run_id'])
+            context = rclpy.Context()
+            rclpy.init(context=context, domain_id=graph['domain_id'])
+            seen = {'sim': 0.0, 'fallback': None, 'timeout': None, 'fallback_step': None}
+            try:
+                node = rclpy.create_node('bench_faults', context=context)
+
+                def on_clock(m):
+                    seen['sim'] = max(seen['sim'], m.clock.sec + m.clock.nanosec * 1e-9)
+
+                def on_feedback(m):
+                    if m.data != 'smo' and seen['fallback'] is None:
+                        seen['fallback'] = time.monotonic()
+
+                def on_diagnostics(m):
+                    for status in m.status:
+                        e = parse_event(status)
+                        if e and e['kind'] == 'timeout' and 'smo' in e['detail'] \
+                                and e['node'] == 'plant' and seen['timeout'] is None:
+                            seen['timeout'] = time.monotonic()
+                        if e and e['kind'] == 'fallback':
+                            seen['fallback_step'] = round(e['t'] * 200)
+                node.create_subscription(Clock, T.CLOCK, on_clock, qos_for(T.CLOCK))
+                node.create_subscription(String, T.FEEDBACK, on_feedback, qos_for(T.FEEDBACK))
+                node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, on_diagnostics,
+                                         qos_for(T.DIAGNOSTICS))
+                executor = SingleThreadedExecutor(context=context)
+                executor.add_node(node)
+                while seen['sim'] < kill_at_s and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.01)
+                killed, kill_sim = time.monotonic(), seen['sim']
+                os.kill(graph['nodes']['smo']['pid'], signal.SIGKILL)
+                wait_for = ('fallback', 'timeout') if mode == 'lockstep' else ('fallback',)
+                until = killed + 30
+                while time.monotonic() < until and any(seen[k] is None for k in wait_for):
+                    executor.spin_once(timeout_sec=0.01)
+            finally:
+                rclpy.try_shutdown(context=context)
+            proc.wait(timeout=300)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return {'fallback_s': None if seen['fallback'] is None else seen['fallback'] - killed,
+            'timeout_s': None if seen['timeout'] is None else seen['timeout'] - killed,
+            'steps_after_kill': (None if seen['fallback_step'] is None
+                                 else seen['fallback_step'] - round(kill_sim * 200))}
+
+
+def fault_rows(reps: int) -> list:
+    """Worst case over `reps` kills per mode, against the configured timeouts."""
+    cfg = resolve(None, [])
+    fallback_cfg = cfg['controller']['fallback_timeout_s']
+    timeout_cfg = cfg['run']['timeout_s']
+    rows = []
+    for mode in ('lockstep', 'realtime'):
+        runs = [fault_latency(mode) for _ in range(reps)]
+        fallback = max(r['fallback_s'] for r in runs)
+        steps = max(r['steps_after_kill'] for r in runs)
+        rows.append((f'fault, {mode}: SIGKILL of the feedback observer to fallback, worst '
+                     f'of {reps} (wall s)', fallback,
+                     f'{fallback / fallback_cfg:.2f} x controller.fallback_timeout_s = '
+                     f'{fallback_cfg:g}; fallback event {steps} steps after the kill'))
+        if mode == 'lockstep':
+            timeout = max(r['timeout_s'] for r in runs)
+            rows.append((f'fault, lockstep: SIGKILL to the plant\'s timeout, worst of {reps} '
+                         f'(wall s)', timeout,
+                         f'{timeout / timeout_cfg:.2f} x run.timeout_s = {timeout_cfg:g}'))
+    return rows
+
+
+def print_rows(rows):
+    width = max(len(r[0]) for r in rows)
+    for name, value, ratio in rows:
+        print(f'{name:<{width}}  {value:10.2f}' + (f'   ({ratio})' if ratio else ''))
+
+
 def main(args) -> int:
+    if args.faults:
+        print_rows(fault_rows(1 if args.quick else 3))
+        return 0
     duration = 2.0 if args.quick else float(args.duration)
     # The base graph: the SMO alone feeding the controller (the cheapest observer).
     cfg = resolve(None, ['run.observers=[smo]', 'controller.feedback=smo'], duration_s=duration)
@@ -229,9 +344,8 @@ def main(args) -> int:
                          f'{flights} flights of {sweep_s:.0f} s' + (
                              f'; {rate / throughput[f"{engine}_1"]:.2f} x 1 worker'
                              if workers == 2 else '')))
-    width = max(len(r[0]) for r in rows)
-    for name, value, ratio in rows:
-        print(f'{name:<{width}}  {value:10.2f}' + (f'   ({ratio})' if ratio else ''))
+    rows += fault_rows(1 if args.quick else 3)
+    print_rows(rows)
     goal = 10.0
     print(f'goal: real-time factor >= {goal} at 200 Hz; reached {base:.2f} '
           f'({"met" if base >= goal else "not met"})')

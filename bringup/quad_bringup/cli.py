@@ -7,6 +7,7 @@ import json
 import os
 import sys
 import time
+import uuid
 from pathlib import Path
 
 from .config import ConfigError, resolve, to_parameter_file
@@ -223,48 +224,122 @@ def live_run(run_dir) -> Path:
     raise ConfigError('no live run under runs/: give --run DIR')
 
 
-def cmd_switch(args) -> int:
-    """Set the running controller's `feedback` parameter through its parameter service."""
+class RemoteError(RuntimeError):
+    """A running graph could not be asked, or refused (the message says why)."""
+
+
+def _live_graph(run_dir) -> dict:
+    folder = live_run(run_dir)
+    graph = json.loads((folder / 'graph.json').read_text())
+    if not graph.get('live'):
+        raise RemoteError(f'the run in {folder} is not live')
+    return graph
+
+
+def _ask_graph(graph: dict, node_name: str, parameter: str, value: str, then=None):
+    """Set a string parameter of a node of the live graph through its parameter service;
+    RemoteError with the node's reason if refused. then(node, executor): runs after an
+    accepted request, in the same DDS session (e.g. to wait for what the graph reports)."""
     import rclpy
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+    from rclpy.executors import SingleThreadedExecutor
 
     from .domain import apply_to_this_process
-    folder = live_run(args.run)
-    graph = json.loads((folder / 'graph.json').read_text())
-    if not graph.get('live'):
-        print(f'quad switch: the run in {folder} is not live', file=sys.stderr)
-        return 1
-    apply_to_this_process(graph['domain_id'], graph.get('run_id', 'switch'))
+    apply_to_this_process(graph['domain_id'], graph.get('run_id', 'cli'))
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=graph['domain_id'])
     try:
-        node = rclpy.create_node('quad_switch', context=context)
-        client = node.create_client(SetParameters, '/controller/set_parameters')
-        if not client.wait_for_service(timeout_sec=10.0):
-            print('quad switch: the controller does not answer (no parameter service)',
-                  file=sys.stderr)
-            return 1
-        request = SetParameters.Request(parameters=[Parameter(
-            name='feedback', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
-                                                  string_value=args.name))])
-        from rclpy.executors import SingleThreadedExecutor
+        node = rclpy.create_node('quad_cli', context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        future = client.call_async(request)
+        client = node.create_client(SetParameters, f'/{node_name}/set_parameters')
+        if not client.wait_for_service(timeout_sec=10.0):
+            raise RemoteError(f'the {node_name} does not answer (no parameter service)')
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(
+            name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                 string_value=value))]))
         deadline = time.monotonic() + 10.0
         while not future.done() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         if not future.done():
-            print('quad switch: no answer from the controller within 10 s', file=sys.stderr)
-            return 1
+            raise RemoteError(f'no answer from the {node_name} within 10 s')
         result = future.result().results[0]
+        if not result.successful:
+            raise RemoteError(f'refused: {result.reason}')
+        return then(node, executor) if then is not None else None
     finally:
         rclpy.try_shutdown(context=context)
-    if not result.successful:
-        print(f'quad switch: refused: {result.reason}', file=sys.stderr)
+
+
+def cmd_switch(args) -> int:
+    """Set the running controller's `feedback` parameter through its parameter service."""
+    try:
+        _ask_graph(_live_graph(args.run), 'controller', 'feedback', args.name)
+    except RemoteError as exc:
+        print(f'quad switch: {exc}', file=sys.stderr)
         return 1
     print(f'quad switch: the controller takes {args.name} at its next step')
+    return 0
+
+
+def cmd_observer(args) -> int:
+    """`quad observer start|stop`: ask the running launcher (parameter service), then wait
+    for the plant's report that the observer joined (at step k0) or left (after step k)."""
+    from quad_msgs_py import sync
+    from quad_msgs_py.qos import qos_for
+    from quad_msgs_py import topics as T
+    from std_msgs.msg import String
+
+    from .live import REQUEST_PARAMETER, START
+
+    tool = f'quad observer {args.action}'
+    spec = args.target
+    if args.action == START and ':' in spec:
+        if not args.name:
+            print(f'{tool}: a class MODULE:CLASS needs --name NAME', file=sys.stderr)
+            return 2
+        name, class_spec = args.name, spec
+    else:
+        if args.name and args.name != spec:
+            print(f'{tool}: --name is only for a class MODULE:CLASS', file=sys.stderr)
+            return 2
+        name, class_spec = spec, ''
+    request_id = uuid.uuid4().hex[:12]
+    request = json.dumps({'action': args.action, 'name': name, 'class': class_spec,
+                          'set': args.set or [], 'request': request_id})
+    wanted = sync.JOINED if args.action == START else sync.LEFT
+
+    def wait_for_report(node, executor):
+        reports = []
+
+        def on_joined(msg):
+            try:
+                change = sync.decode(msg, (sync.JOINED, sync.LEFT))
+            except ValueError:
+                return
+            if change['request'] == request_id and change['action'] == wanted:
+                reports.append(change)
+        node.create_subscription(String, T.SYNC_JOINED, on_joined, qos_for(T.SYNC_JOINED))
+        deadline = time.monotonic() + args.timeout
+        while not reports and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        return reports[0] if reports else None
+
+    try:
+        report = _ask_graph(_live_graph(args.run), 'launcher', REQUEST_PARAMETER,
+                            request, wait_for_report)
+    except RemoteError as exc:
+        print(f'{tool}: {exc}', file=sys.stderr)
+        return 1
+    if report is None:
+        print(f'{tool}: accepted, but the plant did not report {name} {wanted} within '
+              f'{args.timeout:g} s (see the run\'s logs/{name}.log)', file=sys.stderr)
+        return 1
+    if wanted == sync.JOINED:
+        print(f'{tool}: {name} joined at step {report["step"]}')
+    else:
+        print(f'{tool}: {name} left after step {report["step"]}')
     return 0
 
 
@@ -350,6 +425,19 @@ def build_parser() -> argparse.ArgumentParser:
     switch.add_argument('--run', help='run folder (default: the newest live run under runs/)')
     switch.set_defaults(func=cmd_switch)
 
+    observer = sub.add_parser('observer', help='start or stop an observer in the running graph')
+    observer.add_argument('action', choices=('start', 'stop'))
+    observer.add_argument('target', metavar='NAME|MODULE:CLASS',
+                          help='a built-in observer name, or (start) a class MODULE:CLASS '
+                               'importable by the launcher, with --name')
+    observer.add_argument('--name', help='the new observer\'s name (ROS name), for a class')
+    observer.add_argument('--set', action='append', metavar='NAME.KEY=VALUE',
+                          help="start: a key of the observer's own section, e.g. lowpass.tau_s=0.3")
+    observer.add_argument('--run', help='run folder (default: the newest live run under runs/)')
+    observer.add_argument('--timeout', type=float, default=60.0,
+                          help='wait this long (wall s) for the plant to report the join/leave')
+    observer.set_defaults(func=cmd_observer)
+
     sweep = sub.add_parser('sweep', help='many flights on Dask, one summary')
     config_options(sweep, case=False)
     sweep.add_argument('--cases', default='A,B,C')
@@ -376,6 +464,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser('bench', help='performance benchmarks (ratios to anchors)')
     bench.add_argument('--duration', type=float, default=10.0, help='sim seconds per graph run')
     bench.add_argument('--quick', action='store_true', help='shorter runs (smoke test)')
+    bench.add_argument('--faults', action='store_true',
+                       help='only the fault latencies (fallback, lockstep timeout)')
     bench.set_defaults(func=cmd_bench)
     return parser
 

@@ -10,6 +10,7 @@ key; VALUE is parsed as YAML (numbers, lists, booleans, strings).
 from __future__ import annotations
 
 import copy
+import math
 import hashlib
 import json
 from importlib import resources
@@ -190,29 +191,46 @@ def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
     return resolved
 
 
+def set_observer_keys(cfg: dict, name: str, assignments) -> None:
+    """`quad observer start ... --set NAME.KEY=VALUE`: into the observer's own section only
+    (checked like `quad fly --set` for a section the configuration has, open otherwise)."""
+    for assignment in assignments:
+        parts, value = parse_set(assignment)
+        if parts[0] != name:
+            raise ConfigError(f'--set {assignment!r}: a started observer takes keys of its '
+                              f'own section only ({name}.KEY=VALUE)')
+        strict = name in cfg
+        _overlay(cfg.setdefault(name, {}), _nest(parts[1:], value), name, strict=strict)
+
+
 def check_observers(cfg: dict) -> None:
     """Build every observer of the run once, so a bad observer section (or an unknown
     observer) is a configuration error now, not a node dying at start-up."""
-    from quad_observers.registry import load_class, observer_config
     classes = cfg['run']['observer_classes']
-    dt = 1.0 / float(cfg['run']['rate_hz'])
     for name in active_observers(cfg):
-        try:
-            load_class(classes.get(name, name))(observer_config(cfg, name), dt)
-        except (ValueError, KeyError, TypeError) as exc:
-            detail = f'missing key {exc}' if isinstance(exc, KeyError) else str(exc)
-            raise ConfigError(f'observer {name!r}: {detail}') from None
+        check_observer(cfg, name, classes.get(name, name))
+
+
+def check_observer(cfg: dict, name: str, class_spec: str) -> None:
+    """Build one observer (built-in name or MODULE:CLASS) from cfg; ConfigError if it fails."""
+    from quad_observers.registry import load_class, observer_config
+    try:
+        load_class(class_spec)(observer_config(cfg, name), 1.0 / float(cfg['run']['rate_hz']))
+    except (ValueError, KeyError, TypeError) as exc:
+        detail = f'missing key {exc}' if isinstance(exc, KeyError) else str(exc)
+        raise ConfigError(f'observer {name!r}: {detail}') from None
 
 
 #: Seeds from here up are reserved for `quad train` data flights (never a run's seed).
 TRAINING_SEED_BASE = 1_000_000
 
 
-def record_weights(cfg: dict) -> None:
-    """Pin each running neural observer's weights file: its sha256 goes into the
-    configuration (and so into the bag); the observer refuses a file with another hash."""
+def record_weights(cfg: dict, names=None) -> None:
+    """Pin each running neural observer's weights file (or those of `names`): its sha256
+    goes into the configuration (and so into the bag); the observer refuses a file with
+    another hash."""
     from quad_observers.weights import file_sha256, resolve_path
-    for name in active_observers(cfg):
+    for name in (active_observers(cfg) if names is None else names):
         section = cfg.get(name, {})
         source = section.get('weights')
         if not isinstance(source, str) or source == 'none':
@@ -279,6 +297,35 @@ def validate(cfg: dict) -> None:
                           f'run: {active_observers(cfg)}')
     if cfg['controller']['model'] not in ('nominal', 'case'):
         raise ConfigError("controller.model must be 'nominal' or 'case'")
+    ctrl = cfg['controller']
+    if not _positive_number(ctrl['fallback_timeout_s']):
+        raise ConfigError(f"controller.fallback_timeout_s must be a positive number of "
+                          f"seconds, got {ctrl['fallback_timeout_s']!r}")
+    for name in ctrl['fallback_order']:
+        try:
+            validate_observer_name(name)
+        except ValueError as exc:
+            raise ConfigError(f'controller.fallback_order: {exc}') from None
+    window = run['recorder_window_steps']
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise ConfigError(f'run.recorder_window_steps must be an integer >= 1, got {window!r}')
+    if not _positive_number(run['startup_timeout_s']):
+        raise ConfigError('run.startup_timeout_s must be positive')
+    # The cores check their own sections (gains, limits, filters): build them once now, so
+    # a bad value is a configuration error here, not a node dying at start-up.
+    from quad_plant.plant import Plant
+    from quad_smc.controller import SlidingModeController, controller_model
+    try:
+        SlidingModeController(ctrl, controller_model(cfg), 1.0 / rate)
+        Plant(cfg)
+    except (ValueError, KeyError, TypeError) as exc:
+        detail = f'missing key {exc}' if isinstance(exc, KeyError) else str(exc)
+        raise ConfigError(detail) from None
+
+
+def _positive_number(value) -> bool:
+    return (not isinstance(value, bool) and isinstance(value, (int, float))
+            and math.isfinite(value) and value > 0)
 
 
 def to_parameter_file(cfg: dict) -> str:

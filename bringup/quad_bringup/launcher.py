@@ -2,7 +2,14 @@
 
 Every node runs in its own process and process group (`os.setsid`), with a parent-death
 signal so no node outlives a SIGKILLed launcher. Shutdown: producers first (plant,
-controller, observers), the recorder last, each group SIGINT -> SIGTERM -> SIGKILL.
+controller, observers), the recorder last, each group SIGINT -> SIGTERM -> SIGKILL (each
+followed by SIGCONT, so a stopped process gets it too).
+
+Watchdogs (wall time): before step 0, `run.startup_timeout_s` (the plant aborts then);
+after it, a run ends when the plant's /clock has not moved for
+timeout_s * (number of nodes + 2) + 10 s (a SIGSTOPped plant), or when the recorder has not
+finished `recorder_grace_s` after the plant's end report (a stopped or wedged recorder: it is
+stopped and its bag recovered).
 """
 from __future__ import annotations
 
@@ -25,6 +32,19 @@ from quad_msgs_py import topics as T
 
 PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = (5.0, 3.0)   # SIGINT, then SIGTERM, then SIGKILL
+CPU_SAMPLE_S = 0.25
+
+
+def recorder_grace_s(cfg: dict) -> float:
+    """How long the recorder may take to finish after the plant's end report: it waits up
+    to run.timeout_s for lagging topics, then writes the summary."""
+    return 2.0 * float(cfg['run']['timeout_s']) + 5.0
+
+
+def stall_limit_s(cfg: dict, n_nodes: int) -> float:
+    """No step for this long after step 0 ends the run (the plant's own timeouts, one node
+    after another, take at most timeout_s each)."""
+    return float(cfg['run']['timeout_s']) * (n_nodes + 2) + 10.0
 
 
 def _die_with_parent():
@@ -116,6 +136,7 @@ def stop(processes: list[NodeProcess]):
         for p in alive:
             try:
                 os.killpg(p.pid, sig)
+                os.killpg(p.pid, signal.SIGCONT)      # a stopped process must see it
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + grace
@@ -179,9 +200,14 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Int64, String
 
+    from quad_msgs_py import sync
+    from quad_msgs_py.convert import MessageError
     from quad_msgs_py.qos import qos_for
+
+    from .live import LiveObservers
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -214,47 +240,69 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     rclpy.init(context=context, domain_id=lease.domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
     monitor = rclpy.create_node('launcher', context=context)
-    state = {'progress': -1, 'end': None}
+    state = {'progress': -1, 'end': None, 'clock_ticks': 0}
     monitor.create_subscription(Int64, T.SYNC_PROGRESS,
                                 lambda m: state.__setitem__('progress', max(state['progress'], m.data)),
                                 qos_for(T.SYNC_PROGRESS))
-    monitor.create_subscription(String, T.SYNC_END,
-                                lambda m: state.__setitem__('end', json.loads(m.data)),
-                                qos_for(T.SYNC_END))
+
+    def on_end(msg):
+        try:
+            state['end'] = sync.parse_end(msg.data)
+        except MessageError as exc:
+            monitor.get_logger().warning(f'ignored a bad end report: {exc}')
+
+    def on_clock(data):             # liveness of the plant (raw: nothing to decode)
+        state['clock_ticks'] += 1
+
+    monitor.create_subscription(String, T.SYNC_END, on_end, qos_for(T.SYNC_END))
+    monitor.create_subscription(Clock, T.CLOCK, on_clock, qos_for(T.CLOCK), raw=True)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(monitor)
 
     processes: list[NodeProcess] = []
+    live = LiveObservers(
+        monitor, cfg, out_dir, processes, lambda name, argv: spawn(name, argv, env, log_dir),
+        lambda: write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True))
     progress = Progress(duration, show_progress)
     started = time.monotonic()
     launcher_cpu0 = time.process_time()
     cpu: dict[str, float] = {}          # last CPU reading of each node while it lived
     first_progress_wall = None
     last_advance_wall = started
-    last_progress = -1
+    last_cpu_sample = 0.0
+    last_activity = None
+    end_wall = None
     reason = ''
     try:
         for name, argv in node_commands(cfg, config_path, bag_dir, metadata_path):
             processes.append(spawn(name, argv, env, log_dir))
         write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True)
         by_name = {p.name: p for p in processes}
-        # A generous hang watchdog: the plant's own timeouts end a stuck flight long before.
-        stall_limit = float(cfg['run']['startup_timeout_s']) + timeout_s * (len(processes) + 2) + 10
+        # Hang watchdogs: the plant's own timeouts end a stuck flight long before.
+        startup_limit = float(cfg['run']['startup_timeout_s']) + timeout_s + 10
+        stall_limit = stall_limit_s(cfg, len(processes))
         while True:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
-            for p in processes:
-                reading = cpu_seconds(p.pid) if p.popen.returncode is None else None
-                if reading is not None:
-                    cpu[p.name] = reading
-            if state['progress'] > last_progress:
-                if first_progress_wall is None:
+            if now - last_cpu_sample > CPU_SAMPLE_S:
+                last_cpu_sample = now
+                for p in processes:
+                    reading = cpu_seconds(p.pid) if p.popen.returncode is None else None
+                    if reading is not None:
+                        cpu[p.name] = reading
+            activity = (state['progress'], state['clock_ticks'])
+            if activity != last_activity:
+                if first_progress_wall is None and state['clock_ticks']:
                     first_progress_wall = now
+                    live.flying = True
                     write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True,
                                      topics=introspect(monitor, cfg))
-                last_progress = state['progress']
+                last_activity = activity
                 last_advance_wall = now
-                progress.update((last_progress + 1) / rate)
+                progress.update((max(state['progress'], 0) + 1) / rate)
+            if state['end'] is not None and end_wall is None:
+                end_wall = now
+                live.flying = False
             if not by_name['recorder'].alive():
                 break                                   # bag finished (or recorder died)
             if stop_requested:
@@ -263,13 +311,19 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
             if not by_name['plant'].alive() and state['end'] is None:
                 reason = f'plant exited with code {by_name["plant"].popen.returncode}'
                 break
-            if now - last_advance_wall > stall_limit:
-                reason = f'no progress for {stall_limit:.0f} s (hang watchdog)'
+            if end_wall is not None and now - end_wall > recorder_grace_s(cfg):
+                reason = (f'the recorder had not finished {recorder_grace_s(cfg):.0f} s after '
+                          'the end of the flight; stopped')
                 break
-        end_wall = time.monotonic()
+            limit = startup_limit if first_progress_wall is None else stall_limit
+            if end_wall is None and now - last_advance_wall > limit:
+                reason = f'no step for {limit:.0f} s (hang watchdog)'
+                break
+        finished_wall = time.monotonic()
         cpu['launcher'] = time.process_time() - launcher_cpu0
-        progress.update((max(last_progress, 0) + 1) / rate, final=True)
+        progress.update((max(state['progress'], 0) + 1) / rate, final=True)
     finally:
+        live.flying = False
         producers = [p for p in processes if p.name != 'recorder']
         stop(producers)
         stop([p for p in processes if p.name == 'recorder'])
@@ -293,8 +347,8 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
         reason = reason or 'the flight did not end normally'
     else:
         reason = reason or end.get('reason', '')
-    wall = end_wall - (first_progress_wall or started)
-    sim = (max(last_progress, 0) + 1) / rate
+    wall = finished_wall - (first_progress_wall or started)
+    sim = (max(state['progress'], 0) + 1) / rate
     result = RunResult(out_dir=out_dir, bag_dir=bag_dir, outcome=outcome, reason=reason,
                        end_info=end, wall_s=wall, sim_s=sim, domain_id=lease.domain_id,
                        exit_codes=exit_codes, recovered=recovered,

@@ -8,6 +8,11 @@ the plant never runs more than `run.recorder_window_steps` ahead of it.
 It finishes the bag and exits once the plant's /quad/sync/end has been received and every
 per-step topic has reached the last step (or, for a topic whose publisher died, after
 `run.timeout_s` without new messages); SIGINT/SIGTERM also finish the bag.
+A per-step topic silent for `run.timeout_s` (wall) while others advance (its publisher died
+or stalls) no longer holds the progress back; it counts again as soon as it speaks.
+Observers started in flight (quad_msgs_py.membership): the recorder adds the topic to the
+bag on the launcher's `add`, before the observer exists, counts it from its join step k0 and
+stops counting it when it has left.
 """
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ import time
 from std_msgs.msg import Int64, String
 
 from quad_msgs_py import convert as C
+from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py.qos import offered_qos_yaml, qos_for
 from quad_msgs_py.quadnode import QuadNode, load_run_config, node_main
@@ -40,14 +46,19 @@ class RecorderNode(QuadNode):
         self.writer = BagWriter(bag_dir, flush_interval_ns=flush_interval_ns(config))
         self.writer.add_metadata('quad_run', {'config': json.dumps(run_metadata, sort_keys=True)})
         self.timeout_s = float(config['run']['timeout_s'])
-        recorded = T.recorded_topics(self.observer_names)
-        self.per_step = [t for t, _ in T.per_step_topics(self.observer_names)]
-        self.last_step = {t: -1 for t in self.per_step}
-        for topic, type_name in recorded:
-            self.writer.add_topic(topic, type_name, offered_qos_yaml(qos_for(topic)))
-            self.subscription(topic, lambda data, t=topic: self.on_message(t, data), raw=True)
+        # Stamps beyond the flight's last step (or negative) cannot be a step of this run.
+        run = config['run']
+        self.last_stamp_ns = C.stamp_ns(int(round(float(run['duration_s']) * self.rate_hz)),
+                                        self.rate_hz)
+        self.last_step = {t: -1 for t, _ in T.per_step_topics(self.observer_names)}
+        self.last_heard = {t: time.monotonic() for t in self.last_step}   # wall, per topic
+        self.silent: set[str] = set()          # per-step topics progress no longer waits for
+        self.recorded: set[str] = set()
+        for topic, type_name in T.recorded_topics(self.observer_names):
+            self.record(topic, type_name)
         self.pub_progress = self.publisher(T.SYNC_PROGRESS, Int64)
         self.create_subscription(String, T.SYNC_END, self.on_end, qos_for(T.SYNC_END))
+        self.listen_sync(on_membership=self.on_membership, on_joined=self.on_joined)
         self.progress = -1
         self.published_progress = -1
         self.end_info = None
@@ -57,10 +68,34 @@ class RecorderNode(QuadNode):
         self.create_timer(0.1, self.on_timer)
         self.start_handshake()
 
+    def record(self, topic: str, type_name: str):
+        if topic not in self.recorded:
+            self.recorded.add(topic)
+            self.writer.add_topic(topic, type_name, offered_qos_yaml(qos_for(topic)))
+            self.subscription(topic, lambda data, t=topic: self.on_message(t, data), raw=True)
+
+    def on_membership(self, change: dict):
+        if change['action'] == M.ADD and not self.closed:
+            topic = T.estimate_topic(change['name'])
+            self.record(topic, T.type_of(topic))
+
+    def on_joined(self, change: dict):
+        topic = T.estimate_topic(change['name'])
+        if change['action'] == M.JOINED:     # complete up to k0 - 1: it owes nothing earlier
+            self.last_step[topic] = max(self.last_step.get(topic, -1), change['step'] - 1)
+            self.last_heard[topic] = time.monotonic()
+        else:
+            self.last_step.pop(topic, None)
+            self.silent.discard(topic)
+        self.update_progress()
+
     def on_message(self, topic: str, data: bytes):
-        self.last_message_wall = time.monotonic()
-        if topic == T.FEEDBACK:          # std_msgs/String has no stamp: latest sim time
-            stamp = self.latest_stamp
+        now = self.last_message_wall = time.monotonic()
+        if topic == T.FEEDBACK:
+            # std_msgs/String has no stamp: the controller names a new feedback observer
+            # just before it computes step k, after publishing control k-1, so the message
+            # is logged at t_k, the step it takes effect (k = 0 for the first).
+            stamp = C.stamp_ns(self.last_step.get(T.CONTROL, -1) + 1, self.rate_hz)
         else:
             try:
                 stamp = C.raw_stamp_ns(data)
@@ -68,18 +103,40 @@ class RecorderNode(QuadNode):
                 self.event('bad_input', f'{topic}: unreadable stamp ({exc}); recorded at the '
                            'latest sim time')
                 stamp = self.latest_stamp
+            else:
+                if not 0 <= stamp <= self.last_stamp_ns:
+                    self.event('bad_input', f'{topic}: stamp {stamp} ns outside the flight '
+                               f'[0, {self.last_stamp_ns}] ns; recorded at the latest sim time')
+                    stamp = self.latest_stamp
         if stamp > self.latest_stamp:
             self.latest_stamp = stamp
         self.writer.write(topic, data, stamp, stamp)
         if topic in self.last_step:
+            self.last_heard[topic] = now
+            if topic in self.silent:
+                self.silent.discard(topic)
+                self.get_logger().info(f'{topic} speaks again: progress waits for it')
             k = self.step_of(stamp)
             if k > self.last_step[topic]:
                 self.last_step[topic] = k
                 if k > self.progress + PROGRESS_EVERY_STEPS - 1 or self.end_info:
                     self.update_progress()
 
+    def check_silent(self):
+        """A per-step topic silent for timeout_s while another advanced past it stops
+        holding the progress back (its publisher died or stalls; the plant drops it too)."""
+        now = time.monotonic()
+        ahead = max(self.last_step.values(), default=-1)
+        for topic, k in self.last_step.items():
+            if (topic not in self.silent and k < ahead
+                    and now - self.last_heard[topic] > self.timeout_s):
+                self.silent.add(topic)
+                self.event('timeout', f'recorder: {topic} silent for {self.timeout_s} s at '
+                           f'step {k}; progress no longer waits for it')
+
     def update_progress(self):
-        self.progress = min(self.last_step.values())
+        counted = [k for t, k in self.last_step.items() if t not in self.silent]
+        self.progress = min(counted, default=max(self.last_step.values(), default=-1))
         if self.progress > self.published_progress:
             self.published_progress = self.progress
             self.pub_progress.publish(Int64(data=self.progress))
@@ -87,14 +144,16 @@ class RecorderNode(QuadNode):
 
     def on_end(self, msg):
         try:
-            self.end_info = json.loads(msg.data)
-        except (ValueError, TypeError):
-            self.end_info = {'last_step': -1, 'outcome': 'aborted', 'reason': 'bad end message'}
+            self.end_info = M.parse_end(msg.data)
+        except C.MessageError as exc:
+            self.event('bad_input', f'{T.SYNC_END}: {exc}; ignored')
+            return
         self.update_progress()
 
     def on_timer(self):
         if self.closed:
             return
+        self.check_silent()
         self.update_progress()
         if self.end_info and time.monotonic() - self.last_message_wall > self.timeout_s:
             lagging = [t for t, k in self.last_step.items()

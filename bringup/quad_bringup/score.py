@@ -16,7 +16,7 @@ from rclpy.serialization import deserialize_message
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
-from quad_msgs_py.diagnostics import parse_event
+from quad_msgs_py.diagnostics import parse_event, parse_health
 from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES
 
 from .bag import BagError, open_bag
@@ -60,6 +60,7 @@ class FlightData:
         self.control: dict[int, np.ndarray] = {}
         self.estimates: dict[str, dict[int, np.ndarray]] = {}
         self.events: list[dict] = []
+        self.plant_health: dict = {}        # the plant's last health report (str values)
         self.feedback: list[tuple[int, str]] = []
         wanted = self._wanted_topics(reader.topics)
         classes = {topic: T.message_class(expected) for topic, expected in wanted.items()}
@@ -90,7 +91,26 @@ class FlightData:
                 f'{sum(bad.values())} messages could not be decoded and were skipped ('
                 + ', '.join(f'{t}: {n}' for t, n in sorted(bad.items()))
                 + f'; first: {first_error})')
+        self._drop_foreign_stamps()
         self._check(reader, wanted)
+
+    def _drop_foreign_stamps(self) -> None:
+        """Keep only messages stamped at a step of the flight (a stamp /quad/truth has):
+        anything else on a recorded topic (a stamp before step 0, after the end, off the
+        step grid) is not part of this flight and must not reach the scores or plots."""
+        if not self.truth:
+            return
+        steps = self.truth.keys()
+        dropped = 0
+        for series in (self.measurement, self.reference, self.control,
+                       *self.estimates.values()):
+            foreign = [s for s in series if s not in steps]
+            for s in foreign:
+                del series[s]
+            dropped += len(foreign)
+        if dropped:
+            self.problems.append(f'{dropped} messages stamped outside the flight\'s steps '
+                                 '(no /quad/truth at their stamp) were ignored')
 
     @staticmethod
     def _run_metadata(reader) -> dict | None:
@@ -199,6 +219,7 @@ class FlightData:
             data.events.append({'t': len(record.t) / cfg['run']['rate_hz'], 'kind': 'diverged',
                                 'detail': record.reason})
         data.feedback = [(0, cfg['controller']['feedback'])]
+        data.plant_health = {'late_commands': '0', 'timeouts': '0'}   # lockstep, one process
         return data
 
     def _add(self, topic, msg, log_time):
@@ -215,6 +236,9 @@ class FlightData:
                 event = parse_event(status)
                 if event is not None:
                     self.events.append(event)
+                health = parse_health(status)
+                if health is not None and health['node'] == 'plant':
+                    self.plant_health = health['values']
         elif topic == T.FEEDBACK:
             self.feedback.append((log_time, msg.data))
         else:
@@ -338,12 +362,24 @@ def score_flight(data: FlightData, window=None) -> dict:
     result = {'schema': SCHEMA_VERSION, 'case': case, 'seed': seed, 'duration_s': duration,
               'steps': int(len(stamps)), 'feedback': feedback, 'mse': mse,
               'tracking_rmse': tracking, 'control': control, 'events': events,
-              'outcome': outcome}
+              'outcome': outcome, 'plant': _plant_counts(data.plant_health)}
     if window is not None:
         result['window'] = [float(window[0]), float(window[1])]
     if problems:
         result['problems'] = problems
     return result
+
+
+def _plant_counts(values: dict) -> dict:
+    """late_commands (realtime: commands held because they came late) and timeouts, as
+    the plant last reported them; {} if the bag holds no plant health."""
+    out = {}
+    for key in ('late_commands', 'timeouts'):
+        try:
+            out[key] = int(values[key])
+        except (KeyError, ValueError):
+            pass
+    return out
 
 
 def resolve_bag_path(path) -> Path:
@@ -372,6 +408,13 @@ def format_table(score: dict) -> str:
         unit = 'rad^2' if state in ANGLE_NAMES else 'm^2'
         cells = [f"{score['mse'][c][state]:.3e}" for c in columns]
         lines.append(f'| {state} ({unit}) | ' + ' | '.join(cells) + ' |')
+    full = score['mse'].get('measurement', {})
+    partial = [f"{c} [{score['mse'][c]['t_start']:.3f}, {score['mse'][c]['t_end']:.3f}] s"
+               for c in columns if c != 'measurement' and full and
+               (score['mse'][c]['t_start'], score['mse'][c]['t_end'])
+               != (full['t_start'], full['t_end'])]
+    if partial:
+        lines += ['', 'scored over the time they ran: ' + ', '.join(partial)]
     tr = score.get('tracking_rmse') or {}
     if tr:
         lines += ['', 'tracking RMSE over [{:.1f}, {:.1f}] s: '.format(*tr['window'])
@@ -379,6 +422,10 @@ def format_table(score: dict) -> str:
     if score.get('control'):
         lines.append('control total variation: ' + ', '.join(
             f"{k} {v['total_variation']:.3g}" for k, v in score['control'].items()))
+    plant = score.get('plant') or {}
+    if plant.get('late_commands') or plant.get('timeouts'):
+        lines.append(f"plant: {plant.get('late_commands', 0)} late commands held, "
+                     f"{plant.get('timeouts', 0)} timeouts")
     lines.append(f"events: {len(score['events'])}")
     for e in score['events'][:20]:
         lines.append(f"  t={e['t']:.3f} {e['kind']}: {e['detail']}")

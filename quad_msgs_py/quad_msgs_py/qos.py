@@ -25,8 +25,9 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          liveliness=LivelinessPolicy.AUTOMATIC)
-#: /diagnostics.
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: /diagnostics: deep enough that a burst of events (a fuzz of bad input: measured, depth
+#: 100 let 1115 of about 2040 events through) reaches the recorder.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE,
                              liveliness=LivelinessPolicy.AUTOMATIC)
@@ -41,6 +42,7 @@ _BY_TOPIC = {
     _t.ROTOR_SPEEDS: STEP_QOS, _t.ROTOR_CMD: STEP_QOS, _t.CONTROL: STEP_QOS,
     _t.REFERENCE: STEP_QOS,
     _t.FEEDBACK: LATCHED_QOS, _t.SYNC_READY: LATCHED_QOS, _t.SYNC_END: LATCHED_QOS,
+    _t.SYNC_MEMBERSHIP: LATCHED_QOS, _t.SYNC_JOINED: LATCHED_QOS,
     _t.DIAGNOSTICS: DIAGNOSTICS_QOS,
     _t.SYNC_PROGRESS: SYNC_QOS,
 }

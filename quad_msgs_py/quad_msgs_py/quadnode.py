@@ -15,7 +15,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from . import diagnostics as D
-from .convert import MessageError
+from .convert import MessageError, header_ns
 from . import topics as T
 from .graph import active_observers, expected_subscribers, graph_plan, is_replay
 from .qos import qos_for
@@ -32,12 +32,14 @@ def load_run_config(path: str) -> dict:
 class QuadNode(Node):
     """A node of the quadsitl graph, built from the resolved run configuration."""
 
-    def __init__(self, node_name: str, config: dict):
+    def __init__(self, node_name: str, config: dict, joining: tuple[str, ...] = ()):
+        """joining: observers started into the running graph, beyond the configured ones."""
         super().__init__(node_name)
         self.config = config
         run = config['run']
         self.rate_hz = float(run['rate_hz'])
-        self.observer_names = active_observers(config)
+        self.observer_names = active_observers(config) + [
+            n for n in joining if n not in active_observers(config)]
         self.plan = graph_plan(self.observer_names, config['controller']['feedback'],
                                is_replay(config))
         self.finished = False
@@ -99,6 +101,29 @@ class QuadNode(Node):
     def on_ready(self):
         """Called once this node's publishers have all matched (override if needed)."""
 
+    def listen_sync(self, on_membership=None, on_joined=None):
+        """Hear observers being added/removed (/quad/sync/membership) and joining/leaving
+        (/quad/sync/joined): the handlers get checked dicts (quad_msgs_py.sync); a bad
+        message is a `bad_input` event."""
+        from std_msgs.msg import String
+
+        from . import sync
+        for topic, actions, handler in ((T.SYNC_MEMBERSHIP, (sync.ADD, sync.REMOVE), on_membership),
+                                        (T.SYNC_JOINED, (sync.JOINED, sync.LEFT), on_joined)):
+            if handler is not None:
+                self.create_subscription(
+                    String, topic, lambda msg, a=actions, h=handler, t=topic:
+                    self._on_sync(msg, a, h, t), qos_for(topic))
+
+    def _on_sync(self, msg, actions, handler, topic):
+        from . import sync
+        try:
+            change = sync.decode(msg, actions)
+        except MessageError as exc:
+            self.event('bad_input', f'{topic}: {exc}')
+            return
+        handler(change)
+
     # -- time ------------------------------------------------------------------------
     def step_of(self, stamp_ns: int) -> int:
         return int(round(stamp_ns * self.rate_hz / 1e9))
@@ -113,6 +138,15 @@ class QuadNode(Node):
             status = D.event_status(self.get_name(), kind, stamp, detail)
             self._diag_pub.publish(D.diagnostic_array(stamp, [status]))
 
+    def stamp_of_msg(self, msg, what: str) -> int | None:
+        """header_ns(msg); None after a `bad_input` event when the stamp is malformed
+        (nanosec >= 1e9): the caller drops the message (a stamp is its only identity)."""
+        try:
+            return header_ns(msg)
+        except MessageError as exc:
+            self.event('bad_input', f'{what}: unreadable stamp ({exc}); dropped')
+            return None
+
     def decode(self, convert, msg, stamp_ns: int, what: str, last=None):
         """convert(msg); on a MessageError a `bad_input` event and `last` instead
         (None when there is no good value yet: the caller drops the message)."""
@@ -121,7 +155,11 @@ class QuadNode(Node):
         except MessageError as exc:
             action = 'using the last good value' if last is not None else \
                 'skipped (no good value yet)'
-            self.event('bad_input', f'{what} at {stamp_ns} ns: {exc}; {action}', stamp_ns)
+            # The event is stamped with the message's step when that is a step of the run
+            # (within a second of this node's latest), else with this node's own time.
+            plausible = 0 <= stamp_ns <= self._last_stamp_ns + 1_000_000_000
+            self.event('bad_input', f'{what} at {stamp_ns} ns: {exc}; {action}',
+                       stamp_ns if plausible else None)
             return last
 
     def put_first(self, matcher, key, stamp_ns: int, value, what: str) -> bool:
@@ -161,14 +199,24 @@ def node_main(description: str, make_node, argv=None, add_arguments=None):
 
 
 def spin(node_factory, argv=None):
-    """Create the node and spin it until it finishes or SIGINT/SIGTERM; clean up always."""
-    rclpy.init(args=argv)
+    """Create the node and spin it until it finishes or SIGINT/SIGTERM; clean up always.
+
+    The signals only set a flag the loop checks between callbacks, so a callback is never
+    interrupted half-way (and the node's on_shutdown, e.g. the recorder closing its bag, runs
+    on a consistent state)."""
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = node_factory()
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not node.finished:
+        while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -25,7 +25,11 @@ DIAGNOSTICS = '/diagnostics'
 SYNC_READY = '/quad/sync/ready'
 SYNC_PROGRESS = '/quad/sync/recorder_progress'
 SYNC_END = '/quad/sync/end'
-SYNC_TOPICS = (SYNC_READY, SYNC_PROGRESS, SYNC_END)
+#: launcher -> plant, controller, recorder: an observer is being added / removed (JSON)
+SYNC_MEMBERSHIP = '/quad/sync/membership'
+#: plant -> everyone: an observer joined the barrier at step k0 / left it after step k (JSON)
+SYNC_JOINED = '/quad/sync/joined'
+SYNC_TOPICS = (SYNC_READY, SYNC_PROGRESS, SYNC_END, SYNC_MEMBERSHIP, SYNC_JOINED)
 
 # --- frames and joints -------------------------------------------------------------------
 WORLD_FRAME = 'odom'        # ENU (REP-103)

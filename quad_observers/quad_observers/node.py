@@ -5,15 +5,22 @@ matched by stamp; u_{-1} is hover), calls `observer.step(y_k, u_{k-1}, dt)` and 
 the estimate stamped t_k on /observers/<name>/estimate. The truth oracle is fed /quad/truth.
 Messages that fail validation are reported on /diagnostics and replaced by the last good
 value; the node never exits on a message.
+
+Started into a running graph (`--join`, by `quad observer start`), it also waits until its
+input subscriptions have matched their publishers, then announces itself; the plant names
+the step k0 it joins at on /quad/sync/joined, and it starts there, reset from y_k0 and
+u_{k0-1}. It exits when the plant says it `left` (`quad observer stop`).
 """
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
+from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.quadnode import QuadNode, node_main
@@ -25,13 +32,19 @@ from .registry import load_class, observer_config
 
 MEASUREMENT_KEY = 'y'
 CONTROL_KEY = 'u'
+#: After its readers and writers have matched, a joining observer waits this long (wall)
+#: before announcing itself, so the publishers' side of discovery has matched it too.
+JOIN_SETTLE_S = 0.25
 
 
 class ObserverNode(QuadNode):
-    def __init__(self, config: dict, name: str, class_spec: str | None = None):
+    def __init__(self, config: dict, name: str, class_spec: str | None = None,
+                 join: bool = False):
         T.validate_observer_name(name)
-        super().__init__(name, config)
+        super().__init__(name, config, joining=(name,) if join else ())
         self.observer_name = name
+        self.joining = join
+        self.settle_from = None
         cls = load_class(class_spec or name)
         self.dt = 1.0 / self.rate_hz
         self.core = cls(observer_config(config, name), self.dt)
@@ -40,10 +53,11 @@ class ObserverNode(QuadNode):
         self.inputs = StampMatcher(capacity=1024)
         self.pub_estimate = self.publisher(T.estimate_topic(name))
         if self.uses_truth:
-            self.subscription(T.TRUTH, self.on_truth)
+            self.input_subscriptions = [self.subscription(T.TRUTH, self.on_truth)]
         else:
-            self.subscription(T.MEASUREMENT, self.on_measurement)
-            self.subscription(T.CONTROL, self.on_control)
+            self.input_subscriptions = [self.subscription(T.MEASUREMENT, self.on_measurement),
+                                        self.subscription(T.CONTROL, self.on_control)]
+        self.listen_sync(on_joined=self.on_joined)
         self.next_step = None           # step index of the next estimate
         self.last_y = None
         self.last_u = None
@@ -52,19 +66,23 @@ class ObserverNode(QuadNode):
 
     # -- inputs --------------------------------------------------------------------------
     def on_measurement(self, msg):
-        stamp = C.header_ns(msg)
+        stamp = self.stamp_of_msg(msg, 'measurement')
+        if stamp is None:
+            return
         y = self.decode(C.msg_to_measurement, msg, stamp, 'measurement', self.last_y)
         if y is None:
             return
         self.last_y = y
         if not self.put_first(self.inputs, MEASUREMENT_KEY, stamp, y, 'measurement'):
             return
-        if self.next_step is None:
+        if self.next_step is None and not self.joining:
             self.next_step = self.step_of(stamp)
         self.try_step()
 
     def on_control(self, msg):
-        stamp = C.header_ns(msg)
+        stamp = self.stamp_of_msg(msg, 'control')
+        if stamp is None:
+            return
         last = self.last_u if self.last_u is not None else self.hover
         u = self.decode(C.wrench_to_control, msg, stamp, 'control', last)
         self.last_u = u
@@ -72,10 +90,39 @@ class ObserverNode(QuadNode):
             self.try_step()
 
     def on_truth(self, msg):
-        stamp = C.header_ns(msg)
+        stamp = self.stamp_of_msg(msg, 'truth')
+        if stamp is None:
+            return
+        if self.joining and (self.next_step is None or self.step_of(stamp) < self.next_step):
+            return
         x = self.decode(C.odometry_to_state, msg, stamp, 'truth')
         if x is not None:
             self.publish(stamp, self.core.estimate_from_truth(x))
+
+    def on_joined(self, change: dict):
+        if change['name'] != self.observer_name:
+            return
+        if change['action'] == M.LEFT:
+            self.get_logger().info(f'left the graph after step {change["step"]}')
+            self.finished = True
+        elif self.joining and self.next_step is None:
+            self.next_step = change['step']
+            self.inputs.discard_before(C.stamp_ns(self.next_step - 1, self.rate_hz))
+            self.try_step()
+
+    # -- joining a running graph ---------------------------------------------------------
+    def unmatched(self) -> list[str]:
+        out = super().unmatched()
+        if not self.joining:
+            return out
+        out += [f'{sub.topic_name} (no publisher yet)' for sub in self.input_subscriptions
+                if sub.get_publisher_count() < 1]
+        if out:
+            self.settle_from = None
+        elif self.settle_from is None or time.monotonic() - self.settle_from < JOIN_SETTLE_S:
+            self.settle_from = self.settle_from or time.monotonic()
+            out.append('discovery settling')
+        return out
 
     # -- stepping ----------------------------------------------------------------------------
     def try_step(self):
@@ -90,8 +137,8 @@ class ObserverNode(QuadNode):
             else:
                 u_prev = self.inputs.get(CONTROL_KEY, C.stamp_ns(k - 1, self.rate_hz))
                 if u_prev is None:
-                    if self.steps == 0:      # joining a running graph: no u_{k-1} recorded
-                        u_prev = self.hover
+                    if self.steps == 0:      # joining a running graph: no u_{k-1} heard
+                        u_prev = self.last_u if self.last_u is not None else self.hover
                     else:
                         return
             try:
@@ -138,11 +185,13 @@ def _arguments(parser):
     parser.add_argument('--name', required=True, help='observer name (ROS name)')
     parser.add_argument('--class', dest='class_spec', default=None,
                         help='MODULE:CLASS of a user observer (default: the built-in NAME)')
+    parser.add_argument('--join', action='store_true',
+                        help='join a running graph (quad observer start)')
 
 
 def main(argv=None):
     node_main('quadsitl observer node',
-              lambda config, args: ObserverNode(config, args.name, args.class_spec),
+              lambda config, args: ObserverNode(config, args.name, args.class_spec, args.join),
               argv, _arguments)
 
 

@@ -5,15 +5,20 @@ Lockstep barrier for stepping past k: rotor_cmd stamped t_k, every registered ob
 estimate stamped t_k, and the recorder's progress >= k - recorder_window_steps. A
 participant silent for `run.timeout_s` (wall) is dropped from the barrier (event `timeout`);
 a missing rotor command is then held (zero-order hold).
+
+Observers join and leave in flight (quad_msgs_py.membership): on the launcher's `add` the
+plant subscribes to the new estimate topic; when that observer announces itself ready the
+plant names k0 = its next step on /quad/sync/joined and waits for it from k0 on. On
+`remove` it stops waiting at once and says after which step (`left`).
 """
 from __future__ import annotations
 
-import json
 import time
 
 from std_msgs.msg import Int64, String
 
 from quad_msgs_py import convert as C
+from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py.graph import RECORDER, nodes_that_announce
 from quad_msgs_py.matching import StampMatcher
@@ -50,10 +55,12 @@ class PlantNode(QuadNode):
         self.rotor_cmd_subscription = self.subscription(T.ROTOR_CMD, self.on_rotor_cmd)
         # The barrier only needs the estimates' stamps: raw subscriptions, no deserialisation.
         self.waiting_for = set(self.observer_names)        # observers in the barrier
-        self.observer_step = {name: -1 for name in self.observer_names}
+        self.observer_step = {}
         for name in self.observer_names:
-            self.subscription(T.estimate_topic(name),
-                              lambda data, n=name: self.on_estimate(n, data), raw=True)
+            self.hear_observer(name)
+        self.joining: dict[str, str] = {}         # added, not yet ready: name -> request id
+        self.pub_joined = self.publisher(T.SYNC_JOINED, String)
+        self.listen_sync(on_membership=self.on_membership)
         self.recorder_step = -1
         self.recorder_in_barrier = True
         self.controller_in_barrier = True
@@ -79,10 +86,43 @@ class PlantNode(QuadNode):
 
     # -- inputs ---------------------------------------------------------------------------
     def on_rotor_cmd(self, msg):
-        stamp = C.header_ns(msg)
+        stamp = self.stamp_of_msg(msg, 'rotor_cmd')
+        if stamp is None:
+            return
         cmd = self.decode(C.joint_state_to_rotors, msg, stamp, 'rotor_cmd', self.last_cmd)
         if self.put_first(self.commands, CONTROLLER_KEY, stamp, cmd, 'rotor_cmd'):
             self.try_advance()
+
+    def hear_observer(self, name: str):
+        """Subscribe to an observer's estimates (raw: the barrier only needs the stamps)."""
+        if name not in self.observer_step:
+            self.observer_step[name] = -1
+            self.subscription(T.estimate_topic(name),
+                              lambda data, n=name: self.on_estimate(n, data), raw=True)
+
+    def on_membership(self, change: dict):
+        name = change['name']
+        if change['action'] == M.ADD:
+            self.hear_observer(name)
+            # Its process starts after this message: only a ready announcement that comes
+            # later is its own (a name can be started again after a stop or a crash).
+            self.announced.discard(name)
+            self.joining[name] = change['request']
+        else:
+            self.joining.pop(name, None)
+            self.waiting_for.discard(name)
+            self.pub_joined.publish(M.encode(M.LEFT, name, change['request'], self.k))
+            self.event('leave', f'{name} left the graph after step {self.k}')
+            self.try_advance()
+
+    def join(self, name: str):
+        """A started observer is ready: it owes estimates from the next step k0 on."""
+        request = self.joining.pop(name)
+        k0 = self.k + 1
+        self.observer_step[name] = k0 - 1
+        self.waiting_for.add(name)
+        self.pub_joined.publish(M.encode(M.JOINED, name, request, k0))
+        self.event('join', f'{name} joins at step {k0}', C.stamp_ns(k0, self.rate_hz))
 
     def on_estimate(self, name: str, data: bytes):
         try:
@@ -90,17 +130,27 @@ class PlantNode(QuadNode):
         except C.MessageError as exc:
             self.event('bad_input', f'estimate of {name}: {exc}')
             return
+        if step > self.k:           # no observer can have estimated a step not yet published
+            self.event('bad_input', f'estimate of {name} for step {step}, but the plant is at '
+                       f'step {self.k}; ignored')
+            return
         if step > self.observer_step[name]:
             self.observer_step[name] = step
         self.try_advance()
 
     def on_progress(self, msg):
+        if msg.data > self.k:       # the recorder cannot hold a step not yet published
+            self.event('bad_input', f'recorder progress {msg.data} beyond step {self.k}; '
+                       'ignored')
+            return
         if msg.data > self.recorder_step:
             self.recorder_step = int(msg.data)
             self.try_advance()
 
     def on_ready_msg(self, msg):
         self.announced.add(msg.data)
+        if msg.data in self.joining:
+            self.join(msg.data)
 
     # -- stepping -------------------------------------------------------------------------
     def missing(self) -> list[str]:
@@ -155,15 +205,20 @@ class PlantNode(QuadNode):
         self.pub_clock.publish(C.clock_msg(stamp))
         self.wait_started = time.monotonic()
         if s.k % int(round(self.rate_hz)) == 0:
-            self.health(stamp, {'step': s.k, 'late_commands': self.late_commands,
-                                'timeouts': self.timeouts,
-                                'waiting_for': len(self.waiting_for)})
+            self.report_health()
+
+    def report_health(self):
+        """Once a second of sim time and at the end (score.json's `plant` section)."""
+        self.health(C.stamp_ns(max(self.k, 0), self.rate_hz),
+                    {'step': self.k, 'late_commands': self.late_commands,
+                     'timeouts': self.timeouts, 'waiting_for': len(self.waiting_for)})
 
     def end(self, outcome: str, reason: str):
         self.ended = True
-        self.pub_end.publish(String(data=json.dumps(
-            {'last_step': self.k, 'outcome': outcome, 'reason': reason,
-             'late_commands': self.late_commands, 'timeouts': self.timeouts})))
+        self.report_health()
+        self.pub_end.publish(M.encode_end(self.k, outcome, reason,
+                                          late_commands=self.late_commands,
+                                          timeouts=self.timeouts))
         self.get_logger().info(f'flight ended at step {self.k}: {outcome} {reason}')
 
     def on_watchdog(self):

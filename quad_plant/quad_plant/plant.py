@@ -90,6 +90,8 @@ class Plant:
         wind = plant_cfg['wind']
         self.wind_enabled = bool(wind['enabled'])
         self.wind_gain = float(wind['gain'])
+        if not (math.isfinite(self.wind_gain) and self.wind_gain >= 0):
+            raise ValueError(f"plant.wind.gain must be a finite number >= 0, got {wind['gain']!r}")
         self.wind_injection = wind['injection']
         if self.wind_injection not in ('acceleration', 'drag'):
             raise ValueError("plant.wind.injection must be 'acceleration' or 'drag'")
@@ -112,6 +114,11 @@ class Plant:
         self.noise = None
         self.initial_cfg = plant_cfg['initial']
         self.envelope = plant_cfg['envelope']
+        for key in ('max_tilt_rad', 'max_distance_m', 'max_speed_mps'):
+            value = float(self.envelope[key])
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'plant.envelope.{key} must be a positive number, got '
+                                 f'{self.envelope[key]!r}')
         self.k = 0
         self._state = [0.0] * 16
         self._wind = (0.0, 0.0, 0.0)

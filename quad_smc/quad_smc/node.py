@@ -4,7 +4,9 @@ Publishes /quad/control (U1..U4 = mix of the clipped rotor speeds), /quad/rotor_
 /quad/reference, all stamped t_k; /quad/feedback (transient local) names the observer in use.
 Core: quad_smc.controller.SlidingModeController.
 
-It hears every observer's estimates, so the feedback can change while it flies:
+It hears every observer's estimates (raw: only the feedback observer's are deserialized), so
+the feedback can change while it flies; observers started later are heard from the
+launcher's `add` on (quad_msgs_py.membership).
 - `quad switch NAME` sets the ROS parameter `feedback`; the request is validated (a known
   observer that is publishing) and takes effect at the next step boundary, integrators
   untouched; a `switch` event and /quad/feedback record it.
@@ -17,16 +19,28 @@ from __future__ import annotations
 
 import time
 
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
 from quad_msgs_py import convert as C
+from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import rotor_thrusts
 
 from .controller import SlidingModeController, controller_model
+
+
+def _estimate_state(data: bytes):
+    """Paper-order state of a serialized estimate (Odometry); MessageError if unusable."""
+    try:
+        msg = deserialize_message(data, Odometry)
+    except Exception as exc:  # noqa: BLE001 - whatever the CDR layer raises, it is bad input
+        raise C.MessageError(f'undecodable estimate: {exc}') from None
+    return C.odometry_to_state(msg)
 
 
 class ControllerNode(QuadNode):
@@ -41,11 +55,12 @@ class ControllerNode(QuadNode):
         self.pub_rotor_cmd = self.publisher(T.ROTOR_CMD)
         self.pub_reference = self.publisher(T.REFERENCE)
         self.pub_feedback = self.publisher(T.FEEDBACK)
-        self.estimates = StampMatcher(capacity=256)
-        self.latest_step = {name: -1 for name in self.observer_names}
-        for name in self.observer_names:
-            self.subscription(T.estimate_topic(name),
-                              lambda msg, n=name: self.on_estimate(n, msg))
+        self.estimates = StampMatcher(capacity=256)      # serialized estimates by stamp
+        self.latest_step = {}
+        self.latest_wall = {}               # wall time of each observer's latest estimate
+        for name in list(self.observer_names):
+            self.hear_observer(name)
+        self.listen_sync(on_membership=self.on_membership, on_joined=self.on_joined)
         self.next_step = 0
         self.requested = None
         self.waiting_since = None        # wall time another observer delivered next_step
@@ -56,24 +71,61 @@ class ControllerNode(QuadNode):
         self.pub_feedback.publish(String(data=self.feedback))
 
     # -- inputs ------------------------------------------------------------------------------
-    def on_estimate(self, name: str, msg):
-        stamp = C.header_ns(msg)
+    def hear_observer(self, name: str):
+        if name not in self.latest_step:
+            self.latest_step[name] = -1
+            if name not in self.observer_names:
+                self.observer_names.append(name)
+            self.subscription(T.estimate_topic(name),
+                              lambda data, n=name: self.on_estimate(n, data), raw=True)
+
+    def on_membership(self, change: dict):
+        if change['action'] == M.ADD:
+            self.hear_observer(change['name'])
+
+    def on_joined(self, change: dict):
+        name = change['name']
+        if change['action'] == M.LEFT and name in self.observer_names:
+            self.observer_names.remove(name)          # no longer a fallback candidate
+            self.estimates.remove_key(name)
+            if name == self.feedback:
+                self.fall_back(f'{name} left the graph')
+
+    def on_estimate(self, name: str, data: bytes):
+        try:
+            stamp = C.raw_stamp_ns(data)
+        except C.MessageError as exc:
+            self.event('bad_input', f'estimate of {name}: {exc}; skipped')
+            return
         k = self.step_of(stamp)
         if k < self.next_step:
             if name == self.feedback:
                 self.event('duplicate', f'estimate of {name} for step {k} after step '
                            f'{self.next_step - 1} was computed; ignored', stamp)
             return
-        x_hat = self.decode(C.odometry_to_state, msg, stamp, f'estimate of {name}')
-        if x_hat is None:
-            if name == self.feedback:
-                self.fall_back(f'{name} published a bad estimate for step {k}')
+        if name not in self.observer_names:
+            return                                  # left the graph
+        if k >= self.next_step + self.estimates.capacity:
+            self.event('bad_input', f'estimate of {name} for step {k}, {k - self.next_step} '
+                       f'steps ahead of the controller; ignored')
             return
         self.latest_step[name] = max(self.latest_step[name], k)
-        if self.put_first(self.estimates, name, stamp, x_hat, f'estimate of {name}'):
+        self.latest_wall[name] = time.monotonic()
+        if self.put_first(self.estimates, name, stamp, data, f'estimate of {name}'):
             if k == self.next_step and self.waiting_since is None:
                 self.waiting_since = time.monotonic()
             self.try_compute()
+
+    def estimate(self, name: str, stamp: int):
+        """The decoded estimate of `name` for `stamp`; None if absent or bad (a bad one is
+        reported, dropped, and the feedback falls back if it was the feedback's)."""
+        data = self.estimates.get(name, stamp)
+        if data is None:
+            return None
+        x_hat = self.decode(_estimate_state, data, stamp, f'estimate of {name}')
+        if x_hat is None:
+            self.estimates.pop(name, stamp)
+        return x_hat
 
     def on_set_parameters(self, params):
         for param in params:
@@ -84,14 +136,17 @@ class ControllerNode(QuadNode):
                 return SetParametersResult(
                     successful=False, reason=f'unknown observer {name!r}: the observers of '
                                              f'this run are {self.observer_names}')
-            # Publishing: an estimate within the last 0.1 s of steps (each observer's
-            # messages reach the controller on their own; a few steps of lag are normal).
-            if self.latest_step[name] < self.next_step - max(5, int(self.rate_hz * 0.1)):
+            # Publishing: an estimate arrived within the last fallback_timeout_s (wall), the
+            # time after which a silent feedback observer is given up anyway.
+            silent_s = time.monotonic() - self.latest_wall.get(name, float('-inf'))
+            if silent_s > self.fallback_timeout_s:
+                heard = (f'its latest estimate, for step {self.latest_step[name]}, came '
+                         f'{silent_s:.1f} s ago' if self.latest_step[name] >= 0
+                         else 'no estimate from it yet')
                 return SetParametersResult(
-                    successful=False, reason=f'{name} is not publishing (its latest '
-                                             f'estimate is for step {self.latest_step[name]}, '
-                                             f'the controller is at step {self.next_step})')
-            self.requested = name
+                    successful=False, reason=f'{name} is not publishing ({heard}; the '
+                                             f'controller is at step {self.next_step})')
+            self.requested = (name, self.next_step)
         return SetParametersResult(successful=True)
 
     # -- stepping ----------------------------------------------------------------------------
@@ -99,11 +154,15 @@ class ControllerNode(QuadNode):
         while True:
             k = self.next_step
             stamp = C.stamp_ns(k, self.rate_hz)
-            if self.requested is not None and self.requested != self.feedback:
-                self.change_feedback(self.requested, 'switch', f'requested at step {k}')
+            if self.requested is not None and self.requested[0] != self.feedback:
+                self.change_feedback(self.requested[0], 'switch',
+                                     f'requested while step {self.requested[1]} was awaited')
             self.requested = None
-            x_hat = self.estimates.get(self.feedback, stamp)
+            if not self.estimates.has(self.feedback, stamp):
+                return
+            x_hat = self.estimate(self.feedback, stamp)
             if x_hat is None:
+                self.fall_back(f'{self.feedback} published a bad estimate for step {k}')
                 return
             self._last_stamp_ns = stamp
             out = self.core.step(k / self.rate_hz, x_hat)
@@ -128,9 +187,10 @@ class ControllerNode(QuadNode):
     def fall_back(self, why: str):
         """Switch to the first observer (fallback order first) that has the current step."""
         stamp = C.stamp_ns(self.next_step, self.rate_hz)
-        others = [n for n in self.fallback_order + self.observer_names if n != self.feedback]
+        others = [n for n in self.fallback_order + self.observer_names
+                  if n != self.feedback and n in self.observer_names]
         for name in dict.fromkeys(others):
-            if self.estimates.has(name, stamp):
+            if self.estimate(name, stamp) is not None:
                 self.change_feedback(name, 'fallback', why)
                 self.try_compute()
                 return
