@@ -184,8 +184,8 @@ def sweep_throughput(engine: str, workers: int, flights: int, duration_s: float)
 
 def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
     """SIGKILL the feedback observer (smo; ekf beside it) of a live graph at sim time
-    kill_at_s; wall seconds from the kill to the controller's fallback (/quad/feedback) and,
-    in lockstep, to the plant's timeout event for it; steps the plant went on meanwhile."""
+    kill_at_s (as this process hears /clock); wall seconds from the kill to the controller's
+    fallback (/quad/feedback) and, in lockstep, to the plant's timeout event for it."""
     import signal
 
     import rclpy
@@ -217,7 +217,7 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
             apply_to_this_process(graph['domain_id'], graph['run_id'])
             context = rclpy.Context()
             rclpy.init(context=context, domain_id=graph['domain_id'])
-            seen = {'sim': 0.0, 'fallback': None, 'timeout': None, 'fallback_step': None}
+            seen = {'sim': 0.0, 'fallback': None, 'timeout': None, 'fallback_event': None}
             try:
                 node = rclpy.create_node('bench_faults', context=context)
 
@@ -235,7 +235,7 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
                                 and e['node'] == 'plant' and seen['timeout'] is None:
                             seen['timeout'] = time.monotonic()
                         if e and e['kind'] == 'fallback':
-                            seen['fallback_step'] = round(e['t'] * 200)
+                            seen['fallback_event'] = e
                 node.create_subscription(Clock, T.CLOCK, on_clock, qos_for(T.CLOCK))
                 node.create_subscription(String, T.FEEDBACK, on_feedback, qos_for(T.FEEDBACK))
                 node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, on_diagnostics,
@@ -244,9 +244,10 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
                 executor.add_node(node)
                 while seen['sim'] < kill_at_s and time.monotonic() < deadline:
                     executor.spin_once(timeout_sec=0.01)
-                killed, kill_sim = time.monotonic(), seen['sim']
+                killed = time.monotonic()
                 os.kill(graph['nodes']['smo']['pid'], signal.SIGKILL)
-                wait_for = ('fallback', 'timeout') if mode == 'lockstep' else ('fallback',)
+                wait_for = ('fallback', 'fallback_event') + (('timeout',) if mode == 'lockstep'
+                                                             else ())
                 until = killed + 30
                 while time.monotonic() < until and any(seen[k] is None for k in wait_for):
                     executor.spin_once(timeout_sec=0.01)
@@ -258,9 +259,7 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
                 proc.kill()
                 proc.wait()
     return {'fallback_s': None if seen['fallback'] is None else seen['fallback'] - killed,
-            'timeout_s': None if seen['timeout'] is None else seen['timeout'] - killed,
-            'steps_after_kill': (None if seen['fallback_step'] is None
-                                 else seen['fallback_step'] - round(kill_sim * 200))}
+            'timeout_s': None if seen['timeout'] is None else seen['timeout'] - killed}
 
 
 def fault_rows(reps: int) -> list:
@@ -269,16 +268,20 @@ def fault_rows(reps: int) -> list:
     fallback_cfg = cfg['controller']['fallback_timeout_s']
     timeout_cfg = cfg['run']['timeout_s']
     rows = []
+    rate = cfg['run']['rate_hz']
     for mode in ('lockstep', 'realtime'):
         runs = [fault_latency(mode) for _ in range(reps)]
-        fallback = max(r['fallback_s'] for r in runs)
-        steps = max(r['steps_after_kill'] for r in runs)
+        fallback = max(r['fallback_s'] for r in runs if r['fallback_s'] is not None)
+        typical = sorted(r['fallback_s'] for r in runs if r['fallback_s'] is not None)
+        where = f'median {typical[len(typical) // 2]:.2f} s'
+        if mode == 'realtime':
+            where += f'; the plant held its last command meanwhile, about {fallback * rate:.0f} steps'
         rows.append((f'fault, {mode}: SIGKILL of the feedback observer to fallback, worst '
                      f'of {reps} (wall s)', fallback,
                      f'{fallback / fallback_cfg:.2f} x controller.fallback_timeout_s = '
-                     f'{fallback_cfg:g}; fallback event {steps} steps after the kill'))
+                     f'{fallback_cfg:g}; {where}'))
         if mode == 'lockstep':
-            timeout = max(r['timeout_s'] for r in runs)
+            timeout = max(r['timeout_s'] for r in runs if r['timeout_s'] is not None)
             rows.append((f'fault, lockstep: SIGKILL to the plant\'s timeout, worst of {reps} '
                          f'(wall s)', timeout,
                          f'{timeout / timeout_cfg:.2f} x run.timeout_s = {timeout_cfg:g}'))

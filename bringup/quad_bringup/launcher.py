@@ -341,14 +341,15 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
         recovered = recover_bag(bag_dir)
     end = state['end'] or {}
     outcome = end.get('outcome', 'aborted')
-    if reason and outcome == 'completed':
-        reason = ''
     if not end:
         reason = reason or 'the flight did not end normally'
     else:
         reason = reason or end.get('reason', '')
     wall = finished_wall - (first_progress_wall or started)
-    sim = (max(state['progress'], 0) + 1) / rate
+    # Sim time flown: the plant's end report, else the most the graph showed (a stopped
+    # recorder's progress lags the plant's /clock)
+    sim = ((end['last_step'] + 1) if end else
+           max(state['progress'] + 1, state['clock_ticks'], 0)) / rate
     result = RunResult(out_dir=out_dir, bag_dir=bag_dir, outcome=outcome, reason=reason,
                        end_info=end, wall_s=wall, sim_s=sim, domain_id=lease.domain_id,
                        exit_codes=exit_codes, recovered=recovered,

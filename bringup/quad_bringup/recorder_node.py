@@ -19,9 +19,11 @@ from __future__ import annotations
 import json
 import time
 
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Int64, String
 
 from quad_msgs_py import convert as C
+from quad_msgs_py import diagnostics as D
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py.qos import offered_qos_yaml, qos_for
@@ -52,6 +54,8 @@ class RecorderNode(QuadNode):
                                         self.rate_hz)
         self.last_step = {t: -1 for t, _ in T.per_step_topics(self.observer_names)}
         self.last_heard = {t: time.monotonic() for t in self.last_step}   # wall, per topic
+        self.behind_since: dict[str, float] = {}   # wall time a topic was first seen behind
+        self.last_check = time.monotonic()
         self.silent: set[str] = set()          # per-step topics progress no longer waits for
         self.recorded: set[str] = set()
         for topic, type_name in T.recorded_topics(self.observer_names):
@@ -124,15 +128,36 @@ class RecorderNode(QuadNode):
 
     def check_silent(self):
         """A per-step topic silent for timeout_s while another advanced past it stops
-        holding the progress back (its publisher died or stalls; the plant drops it too)."""
+        holding the progress back (its publisher died or stalls; the plant drops it too).
+        Silence counts from when it fell behind: a topic that waited with the others (before
+        step 0, or while the plant waited for a third node) is not silent."""
         now = time.monotonic()
+        if now - self.last_check > self.timeout_s / 2:
+            # the recorder itself did not run (stopped, starved of CPU): what it did not
+            # hear meanwhile is not the publishers' silence
+            self.behind_since = dict.fromkeys(self.behind_since, now)
+        self.last_check = now
         ahead = max(self.last_step.values(), default=-1)
         for topic, k in self.last_step.items():
-            if (topic not in self.silent and k < ahead
-                    and now - self.last_heard[topic] > self.timeout_s):
+            if k >= ahead:
+                self.behind_since.pop(topic, None)
+                continue
+            behind = self.behind_since.setdefault(topic, now)
+            if (topic not in self.silent
+                    and now - max(behind, self.last_heard[topic]) > self.timeout_s):
                 self.silent.add(topic)
                 self.event('timeout', f'recorder: {topic} silent for {self.timeout_s} s at '
                            f'step {k}; progress no longer waits for it')
+
+    def event(self, kind: str, detail: str, stamp_ns: int | None = None):
+        """The recorder has no /diagnostics publisher (graph plan): its own events go into
+        the bag's /diagnostics directly (so into score.json), at the latest sim time."""
+        stamp = self.latest_stamp if stamp_ns is None else stamp_ns
+        super().event(kind, detail, stamp)
+        if not self.closed:
+            array = D.diagnostic_array(stamp, [D.event_status(self.get_name(), kind, stamp,
+                                                              detail)])
+            self.writer.write(T.DIAGNOSTICS, serialize_message(array), stamp, stamp)
 
     def update_progress(self):
         counted = [k for t, k in self.last_step.items() if t not in self.silent]
