@@ -100,9 +100,12 @@ def test_sat_boundary_layer():
 
 
 def test_boundary_layer_must_be_positive():
-    cfg = resolve(sets=[*TRUTH_LOOP, 'controller.boundary_layer=[1, 1, 0.0, 1, 1, 1]'])
+    cfg = resolve(sets=[*TRUTH_LOOP])
+    cfg['controller']['boundary_layer'] = [1, 1, 0.0, 1, 1, 1]
     with pytest.raises(ValueError, match='boundary_layer'):
         SlidingModeController(cfg['controller'], controller_model(cfg), 0.005)
+    with pytest.raises(ValueError, match='boundary_layer'):     # and at configuration time
+        resolve(sets=[*TRUTH_LOOP, 'controller.boundary_layer=[1, 1, 0.0, 1, 1, 1]'])
 
 
 def test_reference_values_at_sample_times():

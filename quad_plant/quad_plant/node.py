@@ -108,6 +108,8 @@ class PlantNode(QuadNode):
             # later is its own (a name can be started again after a stop or a crash).
             self.announced.discard(name)
             self.joining[name] = change['request']
+        elif name not in self.observer_step:
+            self.event('bad_input', f'membership: remove {name!r}: no such observer; ignored')
         else:
             self.joining.pop(name, None)
             self.waiting_for.discard(name)

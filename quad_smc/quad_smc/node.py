@@ -62,6 +62,7 @@ class ControllerNode(QuadNode):
             self.hear_observer(name)
         self.listen_sync(on_membership=self.on_membership, on_joined=self.on_joined)
         self.next_step = 0
+        self.feedback_since = 0              # the step the current feedback took over
         self.requested = None
         self.waiting_since = None        # wall time another observer delivered next_step
         self.declare_parameter('feedback', self.feedback)
@@ -99,7 +100,9 @@ class ControllerNode(QuadNode):
             return
         k = self.step_of(stamp)
         if k < self.next_step:
-            if name == self.feedback:
+            # a second estimate for a step computed with it (an older step of an observer
+            # switched to later was simply not needed)
+            if name == self.feedback and k >= self.feedback_since:
                 self.event('duplicate', f'estimate of {name} for step {k} after step '
                            f'{self.next_step - 1} was computed; ignored', stamp)
             return
@@ -118,7 +121,7 @@ class ControllerNode(QuadNode):
 
     def estimate(self, name: str, stamp: int):
         """The decoded estimate of `name` for `stamp`; None if absent or bad (a bad one is
-        reported, dropped, and the feedback falls back if it was the feedback's)."""
+        reported and dropped; the caller falls back if it was the feedback's)."""
         data = self.estimates.get(name, stamp)
         if data is None:
             return None
@@ -180,6 +183,7 @@ class ControllerNode(QuadNode):
 
     def change_feedback(self, name: str, kind: str, why: str):
         old, self.feedback = self.feedback, name
+        self.feedback_since = self.next_step
         self.pub_feedback.publish(String(data=name))
         self.event(kind, f'{old} -> {name} at step {self.next_step}: {why}',
                    C.stamp_ns(self.next_step, self.rate_hz))
