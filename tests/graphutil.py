@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -81,109 +82,49 @@ def tilt_of(m) -> float:
     return float(np.arccos(np.clip(1.0 - 2.0 * (q.x ** 2 + q.y ** 2), -1.0, 1.0)))
 
 
-def start_flight(out: Path, *args, env: dict | None = None):
-    """`quad fly` in the background; returns (process, graph.json) once the graph is live."""
+def start_flight(out: Path, *args, env: dict | None = None, need_topics: bool = True):
+    """`quad fly` in the background; returns (process, graph.json) once the graph is live
+    (need_topics=False: as soon as the launcher has spawned the nodes, before step 0)."""
+    from quad_bringup.session import wait_live_graph
     env = dict(env or os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
                              '--out', str(out), *args], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    graph = out / 'graph.json'
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (graph.exists() and
-                                               json.loads(graph.read_text()).get('topics')):
-        time.sleep(0.1)
-    return proc, json.loads(graph.read_text())
+    try:
+        return proc, wait_live_graph(out, proc, need_topics)
+    except Exception:
+        proc.kill()
+        raise
+
+
+def graph_session(domain_id: int):
+    """A client session in the run's domain (quad_bringup.session.GraphSession)."""
+    from quad_bringup.session import GraphSession
+    return GraphSession(domain_id, 'test', 'test_session')
 
 
 def wait_sim_time(domain_id: int, seconds: float) -> float:
     """Block until the graph's /clock passes `seconds` (a hang watchdog, not a speed claim)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
+    with graph_session(domain_id) as session:
+        return session.wait_sim_time(seconds)
 
-    from quad_msgs_py import topics as T
-    from quad_msgs_py.qos import STEP_QOS
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    latest = [0.0]
+
+def signal_mid_flight(out: Path, node: str, at_s: float, *fly_args, sig=signal.SIGKILL,
+                      timeout: float = HANG_WATCHDOG_S, need_topics: bool = True):
+    """Fly `quad fly *fly_args`, send `sig` to `node` at sim time `at_s` (from the /clock
+    callback), wait for the run to end. Returns (process, stderr, graph.json, sim time of
+    the signal); subprocess.TimeoutExpired after `timeout` s (a hang), the process killed."""
+    proc, graph = start_flight(out, *fly_args, need_topics=need_topics)
     try:
-        node = rclpy.create_node('clock_watch', context=context)
-        node.create_subscription(Clock, T.CLOCK, lambda m: latest.__setitem__(
-            0, m.clock.sec + m.clock.nanosec * 1e-9), STEP_QOS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline and latest[0] < seconds:
-            executor.spin_once(timeout_sec=0.05)
+        with graph_session(graph['domain_id']) as session:
+            t_signal = session.signal_at(at_s, graph['nodes'][node]['pid'], sig)
+        assert t_signal is not None, f'the flight did not reach sim time {at_s} s'
+        _, err = proc.communicate(timeout=timeout)
     finally:
-        rclpy.try_shutdown(context=context)
-    return latest[0]
-
-
-class GraphSession:
-    """One rclpy session in a live run's domain: its sim clock, and parameter requests to
-    its nodes (what `quad switch` does, without a process start per request)."""
-
-    def __init__(self, domain_id: int):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rosgraph_msgs.msg import Clock
-
-        from quad_msgs_py import topics as T
-        from quad_msgs_py.qos import STEP_QOS
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('test_session', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.sim_time = 0.0
-        self.node.create_subscription(Clock, T.CLOCK, self._on_clock, STEP_QOS)
-        from std_msgs.msg import String
-
-        from quad_msgs_py.qos import qos_for
-        self.feedback: list[str] = []          # /quad/feedback as heard
-        self.node.create_subscription(String, T.FEEDBACK, lambda m: self.feedback.append(m.data),
-                                      qos_for(T.FEEDBACK))
-        self.clients = {}
-
-    def _on_clock(self, msg):
-        self.sim_time = max(self.sim_time, msg.clock.sec + msg.clock.nanosec * 1e-9)
-
-    def wait_sim_time(self, seconds: float, watchdog_s: float = 180) -> float:
-        deadline = time.monotonic() + watchdog_s
-        while time.monotonic() < deadline and self.sim_time < seconds:
-            self.executor.spin_once(timeout_sec=0.02)
-        return self.sim_time
-
-    def wait_feedback(self, name: str, watchdog_s: float = 60) -> None:
-        """Until /quad/feedback names `name` (the switch took effect)."""
-        deadline = time.monotonic() + watchdog_s
-        while time.monotonic() < deadline and (not self.feedback or self.feedback[-1] != name):
-            self.executor.spin_once(timeout_sec=0.02)
-        assert self.feedback and self.feedback[-1] == name, (name, self.feedback)
-
-    def set_parameter(self, node_name: str, name: str, value: str):
-        """SetParameters on /<node_name>; returns the SetParametersResult."""
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-        from rcl_interfaces.srv import SetParameters
-        client = self.clients.get(node_name)
-        if client is None:
-            client = self.clients[node_name] = self.node.create_client(
-                SetParameters, f'/{node_name}/set_parameters')
-            assert client.wait_for_service(timeout_sec=30.0), f'no parameter service on {node_name}'
-        future = client.call_async(SetParameters.Request(parameters=[Parameter(
-            name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
-                                            string_value=value))]))
-        deadline = time.monotonic() + 30
-        while not future.done() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-        assert future.done(), f'no answer from {node_name}'
-        return future.result().results[0]
-
-    def close(self):
-        import rclpy
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc, err, graph, t_signal
 
 
 def switch_events(score: dict) -> list[tuple[str, str, int]]:

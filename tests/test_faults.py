@@ -28,7 +28,7 @@ import time
 
 import pytest
 
-from graphutil import leftover_pids, pid_alive, read_bag_rosbags
+from graphutil import leftover_pids, pid_alive, read_bag_rosbags, signal_mid_flight
 
 from quad_bringup.config import resolve
 from quad_bringup.launcher import STOP_GRACE_S, recorder_grace_s, stall_limit_s
@@ -70,77 +70,24 @@ def _kill_leftovers(graph: dict):
                 pass
 
 
-def start_flight_early(out, *args):
-    """`quad fly` in the background; returns (process, graph.json) as soon as the launcher
-    has spawned the nodes (before step 0), so a clock watcher can discover the graph while
-    it starts up and the signal lands close to the sim time asked for."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
-                             '--out', str(out), *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    graph = out / 'graph.json'
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None and not graph.exists():
-        time.sleep(0.05)
-    assert graph.exists(), f'no graph.json (quad fly exit {proc.poll()})'
-    return proc, json.loads(graph.read_text())
-
-
-def signal_at_sim_time(domain_id: int, seconds: float, pid: int, sig) -> float:
-    """Send `sig` to `pid` from the /clock callback once the sim clock reaches `seconds`;
-    returns the sim time seen then (watchdog: 180 s wall, never a speed claim)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
-
-    from quad_msgs_py.qos import STEP_QOS
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    sent = []
-
-    def on_clock(msg):
-        t = msg.clock.sec + msg.clock.nanosec * 1e-9
-        if not sent and t >= seconds:
-            os.kill(pid, sig)
-            sent.append(t)
-    try:
-        node = rclpy.create_node('fault_injector', context=context)
-        node.create_subscription(Clock, T.CLOCK, on_clock, STEP_QOS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline and not sent:
-            executor.spin_once(timeout_sec=0.02)
-    finally:
-        rclpy.try_shutdown(context=context)
-    assert sent, f'the flight did not reach sim time {seconds} s'
-    return sent[0]
-
-
 def fly_and_signal(out, kind: str, sig: signal.Signals) -> dict:
     cfg = resolve(duration_s=DURATION_S)
+    n_nodes = 3 + len(OBSERVERS)                     # recorder, plant, controller, observers
+    bound = exit_bound_s(cfg, n_nodes)
     started = time.monotonic()
-    proc, graph = start_flight_early(out, *FLY_ARGS)
-    assert set(graph['nodes']) == {'recorder', 'plant', 'controller', *OBSERVERS}, graph
-    pid = graph['nodes'][kind]['pid']
-    bound = exit_bound_s(cfg, len(graph['nodes']))
     try:
-        t_sig = signal_at_sim_time(graph['domain_id'], T_SIGNAL, pid, sig)
-        signalled = time.monotonic()
-        try:
-            _, err = proc.communicate(timeout=bound)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f'quad fly still running {bound:.0f} s after {sig.name} of {kind} '
-                        '(hang watchdog)')
-        exited = time.monotonic()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-            _kill_leftovers(graph)
+        # need_topics=False: the clock watcher discovers the graph while it starts up, so
+        # the signal lands at the sim time asked for
+        proc, err, graph, t_sig = signal_mid_flight(out, kind, T_SIGNAL, *FLY_ARGS, sig=sig,
+                                                    timeout=bound, need_topics=False)
+    except subprocess.TimeoutExpired:
+        _kill_leftovers(json.loads((out / 'graph.json').read_text()))
+        pytest.fail(f'quad fly still running {bound:.0f} s after {sig.name} of {kind} '
+                    '(hang watchdog)')
+    assert set(graph['nodes']) == {'recorder', 'plant', 'controller', *OBSERVERS}, graph
+    exited = time.monotonic()
     timing = {'case': f'{kind}-{sig.name}', 't_signal_sim': round(t_sig, 3),
-              'total_wall_s': round(exited - started, 1),
-              'signal_to_exit_s': round(exited - signalled, 1), 'bound_s': round(bound, 1),
+              'total_wall_s': round(exited - started, 1), 'bound_s': round(bound, 1),
               'exit': proc.returncode}
     leftovers = leftover_pids(out)
     if leftovers:

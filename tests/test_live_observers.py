@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graphutil import (HANG_WATCHDOG_S, GraphSession, leftover_pids, pid_alive, quad,
+from graphutil import (HANG_WATCHDOG_S, graph_session, leftover_pids, pid_alive, quad,
                        start_flight)
 
 from quad_msgs_py import convert as C
@@ -37,7 +37,7 @@ def test_start_a_user_class_and_stop_a_builtin_mid_flight(tmp_path):
     out = tmp_path / 'run'
     proc, graph = start_flight(out, '--duration', str(DURATION_S), '--observers',
                                'smo,ekf,shlnn', '--feedback', 'smo', env=env)
-    session = GraphSession(graph['domain_id'])
+    session = graph_session(graph['domain_id'])
     try:
         session.wait_sim_time(2.0)
         # Refusals, each with its reason (the launcher's parameter service, as the CLI uses it)

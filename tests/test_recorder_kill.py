@@ -8,25 +8,16 @@ time t leaves every message stamped up to t - 1 s.
 from __future__ import annotations
 
 import json
-import os
-import signal
 
-from graphutil import (HANG_WATCHDOG_S, leftover_pids, read_bag_rosbags, start_flight,
-                       wait_sim_time)
+from graphutil import leftover_pids, read_bag_rosbags, signal_mid_flight
 
 from quad_msgs_py import topics as T
 
 
 def test_sigkilled_recorder_leaves_a_recovered_bag_scoring_up_to_t_minus_1s(tmp_path):
     out = tmp_path / 'run'
-    proc, info = start_flight(out, '--duration', '15', '--observers', 'smo', '--feedback', 'smo')
-    try:
-        t_kill = wait_sim_time(info['domain_id'], 6.0)
-        os.kill(info['nodes']['recorder']['pid'], signal.SIGKILL)
-        _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc, err, _, t_kill = signal_mid_flight(out, 'recorder', 6.0, '--duration', '15',
+                                             '--observers', 'smo', '--feedback', 'smo')
     assert t_kill >= 6.0
     assert proc.returncode == 4, err[-3000:]           # aborted: the record is incomplete
     assert (out / 'flight.raw').is_dir(), 'the raw file is kept'

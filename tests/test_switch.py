@@ -3,15 +3,13 @@ feedback observer. Outcomes are read from the bag (rosbags reader) and score.jso
 from __future__ import annotations
 
 import json
-import os
-import signal
 
 import numpy as np
 
 import pytest
 
-from graphutil import (HANG_WATCHDOG_S, GraphSession, leftover_pids, quad, read_bag_rosbags,
-                       start_flight, switch_events, wait_sim_time)
+from graphutil import (HANG_WATCHDOG_S, graph_session, leftover_pids, quad, read_bag_rosbags,
+                       signal_mid_flight, start_flight, switch_events, wait_sim_time)
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
@@ -48,14 +46,8 @@ def test_switch_mid_flight_and_refusals(tmp_path):
 
 def test_sigkill_of_the_feedback_observer_falls_back_and_flies_on(tmp_path):
     out = tmp_path / 'run'
-    proc, graph = start_flight(out, '--duration', '12', '--observers', 'mlnn,ekf,smo')
-    try:
-        t_kill = wait_sim_time(graph['domain_id'], 4.0)
-        os.kill(graph['nodes']['mlnn']['pid'], signal.SIGKILL)
-        _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    _, _, _, t_kill = signal_mid_flight(out, 'mlnn', 4.0, '--duration', '12',
+                                        '--observers', 'mlnn,ekf,smo')
     score = json.loads((out / 'score.json').read_text())
     assert score['steps'] == 2400, score          # the flight went on to the end
     fallbacks = [e for e in score['events'] if e['kind'] == 'fallback']
@@ -108,7 +100,7 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode):
     extra = ['--realtime'] if mode == 'realtime' else []
     proc, graph = start_flight(out, '--duration', str(duration), '--observers',
                                ','.join(OBSERVERS), '--feedback', SWITCH_ORDER[0], *extra)
-    session = GraphSession(graph['domain_id'])
+    session = graph_session(graph['domain_id'])
     requested = []
     try:
         for i, name in enumerate(SWITCH_ORDER[1:]):
@@ -116,7 +108,8 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode):
             result = session.set_parameter('controller', 'feedback', name)
             assert result.successful, (name, result.reason)
             requested.append((t_before, session.sim_time))
-            session.wait_feedback(name)      # a later request in the same step would win
+            assert session.wait_feedback(name), (name, session.feedback)   # a later
+            # request in the same step would win over this one
         _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
     finally:
         session.close()

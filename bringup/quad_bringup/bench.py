@@ -188,15 +188,14 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
     fallback (/quad/feedback) and, in lockstep, to the plant's timeout event for it."""
     import signal
 
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
     from quad_msgs_py import topics as T
     from quad_msgs_py.diagnostics import parse_event
     from quad_msgs_py.qos import qos_for
+
+    from .session import GraphSession, wait_live_graph
 
     with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
         out = Path(tmp) / 'run'
@@ -207,52 +206,30 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
+        seen = {'fallback': None, 'timeout': None, 'fallback_event': False}
         try:
-            graph_path = out / 'graph.json'
-            deadline = time.monotonic() + 120
-            while time.monotonic() < deadline and not (
-                    graph_path.exists() and json.loads(graph_path.read_text()).get('topics')):
-                time.sleep(0.05)
-            graph = json.loads(graph_path.read_text())
-            apply_to_this_process(graph['domain_id'], graph['run_id'])
-            context = rclpy.Context()
-            rclpy.init(context=context, domain_id=graph['domain_id'])
-            seen = {'sim': 0.0, 'fallback': None, 'timeout': None, 'fallback_event': None}
-            try:
-                node = rclpy.create_node('bench_faults', context=context)
-
-                def on_clock(m):
-                    seen['sim'] = max(seen['sim'], m.clock.sec + m.clock.nanosec * 1e-9)
+            graph = wait_live_graph(out, proc, need_topics=False)
+            with GraphSession(graph['domain_id'], graph['run_id'], 'bench_faults') as session:
+                def on_diagnostics(m):
+                    for e in filter(None, map(parse_event, m.status)):
+                        if (e['kind'] == 'timeout' and e['node'] == 'plant' and 'smo' in
+                                e['detail'] and seen['timeout'] is None):
+                            seen['timeout'] = time.monotonic()
+                        seen['fallback_event'] |= e['kind'] == 'fallback'
 
                 def on_feedback(m):
                     if m.data != 'smo' and seen['fallback'] is None:
                         seen['fallback'] = time.monotonic()
-
-                def on_diagnostics(m):
-                    for status in m.status:
-                        e = parse_event(status)
-                        if e and e['kind'] == 'timeout' and 'smo' in e['detail'] \
-                                and e['node'] == 'plant' and seen['timeout'] is None:
-                            seen['timeout'] = time.monotonic()
-                        if e and e['kind'] == 'fallback':
-                            seen['fallback_event'] = e
-                node.create_subscription(Clock, T.CLOCK, on_clock, qos_for(T.CLOCK))
-                node.create_subscription(String, T.FEEDBACK, on_feedback, qos_for(T.FEEDBACK))
-                node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, on_diagnostics,
-                                         qos_for(T.DIAGNOSTICS))
-                executor = SingleThreadedExecutor(context=context)
-                executor.add_node(node)
-                while seen['sim'] < kill_at_s and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.01)
+                session.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS,
+                                                 on_diagnostics, qos_for(T.DIAGNOSTICS))
+                session.node.create_subscription(String, T.FEEDBACK, on_feedback,
+                                                 qos_for(T.FEEDBACK))
+                if session.signal_at(kill_at_s, graph['nodes']['smo']['pid'],
+                                     signal.SIGKILL) is None:
+                    raise RuntimeError('bench flight did not reach the kill time')
                 killed = time.monotonic()
-                os.kill(graph['nodes']['smo']['pid'], signal.SIGKILL)
-                wait_for = ('fallback', 'fallback_event') + (('timeout',) if mode == 'lockstep'
-                                                             else ())
-                until = killed + 30
-                while time.monotonic() < until and any(seen[k] is None for k in wait_for):
-                    executor.spin_once(timeout_sec=0.01)
-            finally:
-                rclpy.try_shutdown(context=context)
+                session.spin_until(lambda: seen['fallback'] is not None and seen['fallback_event']
+                                   and (mode == 'realtime' or seen['timeout'] is not None), 30.0)
             proc.wait(timeout=300)
         finally:
             if proc.poll() is None:

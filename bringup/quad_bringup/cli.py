@@ -6,7 +6,6 @@ import datetime as _dt
 import json
 import os
 import sys
-import time
 import uuid
 from pathlib import Path
 
@@ -224,11 +223,8 @@ def live_run(run_dir) -> Path:
     raise ConfigError('no live run under runs/: give --run DIR')
 
 
-class RemoteError(RuntimeError):
-    """A running graph could not be asked, or refused (the message says why)."""
-
-
 def _live_graph(run_dir) -> dict:
+    from .session import RemoteError
     folder = live_run(run_dir)
     graph = json.loads((folder / 'graph.json').read_text())
     if not graph.get('live'):
@@ -238,42 +234,19 @@ def _live_graph(run_dir) -> dict:
 
 def _ask_graph(graph: dict, node_name: str, parameter: str, value: str, then=None):
     """Set a string parameter of a node of the live graph through its parameter service;
-    RemoteError with the node's reason if refused. then(node, executor): runs after an
-    accepted request, in the same DDS session (e.g. to wait for what the graph reports)."""
-    import rclpy
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.executors import SingleThreadedExecutor
-
-    from .domain import apply_to_this_process
-    apply_to_this_process(graph['domain_id'], graph.get('run_id', 'cli'))
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=graph['domain_id'])
-    try:
-        node = rclpy.create_node('quad_cli', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        client = node.create_client(SetParameters, f'/{node_name}/set_parameters')
-        if not client.wait_for_service(timeout_sec=10.0):
-            raise RemoteError(f'the {node_name} does not answer (no parameter service)')
-        future = client.call_async(SetParameters.Request(parameters=[Parameter(
-            name=parameter, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
-                                                 string_value=value))]))
-        deadline = time.monotonic() + 10.0
-        while not future.done() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        if not future.done():
-            raise RemoteError(f'no answer from the {node_name} within 10 s')
-        result = future.result().results[0]
+    RemoteError with the node's reason if refused. then(session): runs after an accepted
+    request, in the same DDS session (e.g. to wait for what the graph reports)."""
+    from .session import GraphSession, RemoteError
+    with GraphSession(graph['domain_id'], graph.get('run_id', 'cli'), 'quad_cli') as session:
+        result = session.set_parameter(node_name, parameter, value)
         if not result.successful:
             raise RemoteError(f'refused: {result.reason}')
-        return then(node, executor) if then is not None else None
-    finally:
-        rclpy.try_shutdown(context=context)
+        return then(session) if then is not None else None
 
 
 def cmd_switch(args) -> int:
     """Set the running controller's `feedback` parameter through its parameter service."""
+    from .session import RemoteError
     try:
         _ask_graph(_live_graph(args.run), 'controller', 'feedback', args.name)
     except RemoteError as exc:
@@ -292,6 +265,7 @@ def cmd_observer(args) -> int:
     from std_msgs.msg import String
 
     from .live import REQUEST_PARAMETER, START
+    from .session import RemoteError
 
     tool = f'quad observer {args.action}'
     spec = args.target
@@ -310,7 +284,7 @@ def cmd_observer(args) -> int:
                           'set': args.set or [], 'request': request_id})
     wanted = sync.JOINED if args.action == START else sync.LEFT
 
-    def wait_for_report(node, executor):
+    def wait_for_report(session):
         reports = []
 
         def on_joined(msg):
@@ -320,10 +294,9 @@ def cmd_observer(args) -> int:
                 return
             if change['request'] == request_id and change['action'] == wanted:
                 reports.append(change)
-        node.create_subscription(String, T.SYNC_JOINED, on_joined, qos_for(T.SYNC_JOINED))
-        deadline = time.monotonic() + args.timeout
-        while not reports and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
+        session.node.create_subscription(String, T.SYNC_JOINED, on_joined,
+                                         qos_for(T.SYNC_JOINED))
+        session.spin_until(lambda: bool(reports), args.timeout)
         return reports[0] if reports else None
 
     try:

@@ -6,7 +6,8 @@ controller, observers), the recorder last, each group SIGINT -> SIGTERM -> SIGKI
 followed by SIGCONT, so a stopped process gets it too).
 
 Watchdogs (wall time): before step 0, `run.startup_timeout_s` (the plant aborts then);
-after it, a run ends when the plant's /clock has not moved for
+after it, a run ends when neither the recorder's progress nor /diagnostics (the plant's
+health, 1 Hz of sim time, and every node's events) has moved for
 timeout_s * (number of nodes + 2) + 10 s (a SIGSTOPped plant), or when the recorder has not
 finished `recorder_grace_s` after the plant's end report (a stopped or wedged recorder: it is
 stopped and its bag recovered).
@@ -200,7 +201,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
-    from rosgraph_msgs.msg import Clock
+    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Int64, String
 
     from quad_msgs_py import sync
@@ -240,7 +241,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     rclpy.init(context=context, domain_id=lease.domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
     monitor = rclpy.create_node('launcher', context=context)
-    state = {'progress': -1, 'end': None, 'clock_ticks': 0}
+    state = {'progress': -1, 'end': None, 'diagnostics': 0}
     monitor.create_subscription(Int64, T.SYNC_PROGRESS,
                                 lambda m: state.__setitem__('progress', max(state['progress'], m.data)),
                                 qos_for(T.SYNC_PROGRESS))
@@ -251,11 +252,12 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
         except MessageError as exc:
             monitor.get_logger().warning(f'ignored a bad end report: {exc}')
 
-    def on_clock(data):             # liveness of the plant (raw: nothing to decode)
-        state['clock_ticks'] += 1
+    def on_diagnostics(data):       # the plant is alive (raw: nothing to decode). Not /clock:
+        state['diagnostics'] += 1   # 200 callbacks a sim second tripled the launcher's CPU
 
     monitor.create_subscription(String, T.SYNC_END, on_end, qos_for(T.SYNC_END))
-    monitor.create_subscription(Clock, T.CLOCK, on_clock, qos_for(T.CLOCK), raw=True)
+    monitor.create_subscription(DiagnosticArray, T.DIAGNOSTICS, on_diagnostics,
+                                qos_for(T.DIAGNOSTICS), raw=True)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(monitor)
 
@@ -290,9 +292,9 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
                     reading = cpu_seconds(p.pid) if p.popen.returncode is None else None
                     if reading is not None:
                         cpu[p.name] = reading
-            activity = (state['progress'], state['clock_ticks'])
+            activity = (state['progress'], state['diagnostics'])
             if activity != last_activity:
-                if first_progress_wall is None and state['clock_ticks']:
+                if first_progress_wall is None and state['progress'] >= 0:
                     first_progress_wall = now
                     live.flying = True
                     write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True,
@@ -346,10 +348,9 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -
     else:
         reason = reason or end.get('reason', '')
     wall = finished_wall - (first_progress_wall or started)
-    # Sim time flown: the plant's end report, else the most the graph showed (a stopped
-    # recorder's progress lags the plant's /clock)
-    sim = ((end['last_step'] + 1) if end else
-           max(state['progress'] + 1, state['clock_ticks'], 0)) / rate
+    # Sim time flown: the plant's end report (a stopped recorder's progress lags it), else
+    # the recorder's progress
+    sim = ((end['last_step'] + 1) if end else max(state['progress'] + 1, 0)) / rate
     result = RunResult(out_dir=out_dir, bag_dir=bag_dir, outcome=outcome, reason=reason,
                        end_info=end, wall_s=wall, sim_s=sim, domain_id=lease.domain_id,
                        exit_codes=exit_codes, recovered=recovered,
