@@ -47,11 +47,17 @@ def test_realtime_60_s_flight_counts_and_reports_late_commands(tmp_path):
     """Realtime, every observer, 60 s: the plant holds each late command and counts it; the
     count is in score.json (`plant`), in the CLI's report, and in the plant's 1 Hz health
     in the bag, non-decreasing. EKF feedback: the flight must survive the held commands of
-    a loaded 2-core machine to be scored at all."""
+    a loaded 2-core machine to be scored at all. The actuator is instantaneous here (no
+    delay, no lag), so the bag itself shows which commands were held: the rotor speeds
+    applied at k+1 are rotor_cmd_k unless it came late; that count must be the plant's."""
     import re
 
+    import numpy as np
+
+    from quad_msgs_py import convert as C
     from quad_msgs_py.diagnostics import parse_health
-    run = fly(tmp_path / 'rt', '--realtime', '--duration', '60', '--feedback', 'ekf')
+    run = fly(tmp_path / 'rt', '--realtime', '--duration', '60', '--feedback', 'ekf',
+              '--set', 'plant.actuator.delay_s=0.0', '--set', 'plant.actuator.time_constant_s=0.0')
     score = run['score']
     assert score['outcome'] == 'completed', score
     assert score['steps'] == 12000
@@ -63,6 +69,13 @@ def test_realtime_60_s_flight_counts_and_reports_late_commands(tmp_path):
     counts = [int(h['values']['late_commands']) for _, m in msgs[T.DIAGNOSTICS]
               for h in map(parse_health, m.status) if h and h['node'] == 'plant']
     assert len(counts) >= 60 and counts == sorted(counts) and counts[-1] == late
+    commanded = {C.header_ns(m): np.array(m.velocity) for _, m in msgs[T.ROTOR_CMD]}
+    applied = {C.header_ns(m): np.array(m.velocity) for _, m in msgs[T.ROTOR_SPEEDS]}
+    held = sum(1 for k in range(11999)
+               if not np.allclose(applied[C.stamp_ns(k + 1, 200)],
+                                  commanded.get(C.stamp_ns(k, 200), np.full(4, np.nan)),
+                                  rtol=0, atol=1e-9))
+    assert late - 1 <= held <= late, (held, late)   # the last step's command is not applied
     assert leftover_pids(run['out']) == []
 
 
