@@ -12,6 +12,27 @@ from pathlib import Path
 import numpy as np
 
 HANG_WATCHDOG_S = 600      # generous: a hang fails the test, speed is never asserted
+TESTS = Path(__file__).resolve().parent
+
+#: `quad fly` arguments adding the `pacer` observer (tests/observer_fixtures.Pacer, at most
+#: `pacer.pace` = 2x real time): for a test that acts on a running lockstep flight from
+#: another process, so the flight cannot end first on a fast machine. Needs fixture_env().
+PACER = ('--set', 'run.observer_classes.pacer=observer_fixtures:Pacer')
+
+
+def flies_the_graph(fixture_function):
+    """Mark a fixture function (below @pytest.fixture) as flying the node graph: every test
+    that uses it carries the `graph` marker (tests/conftest.py)."""
+    fixture_function.flies_the_graph = True
+    return fixture_function
+
+
+def fixture_env(*folders: Path) -> dict:
+    """os.environ with loopback discovery and tests/ (observer_fixtures) plus `folders` on
+    the node processes' PYTHONPATH."""
+    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                PYTHONPATH=os.pathsep.join([*map(str, folders), str(TESTS),
+                                            os.environ.get('PYTHONPATH', '')]))
 
 
 def quad(*args, timeout=HANG_WATCHDOG_S, check=True, env=None) -> subprocess.CompletedProcess:

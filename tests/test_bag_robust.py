@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
+from graphutil import flies_the_graph
 from test_score import session_flight
 
 from quad_bringup.bag import MAGIC, BagWriter, open_bag, qos_yaml
@@ -27,6 +28,7 @@ STATES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
 
 
 @pytest.fixture(scope='module')
+@flies_the_graph
 def flight(tmp_path_factory):
     run = session_flight(tmp_path_factory, 'A1')
     bag = run / 'flight'

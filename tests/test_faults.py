@@ -34,6 +34,8 @@ from quad_bringup.config import resolve
 from quad_bringup.launcher import STOP_GRACE_S, recorder_grace_s, stall_limit_s
 from quad_msgs_py import topics as T
 
+pytestmark = pytest.mark.graph
+
 DURATION_S = 12.0
 RATE_HZ = 200
 N_STEPS = int(DURATION_S * RATE_HZ)

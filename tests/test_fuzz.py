@@ -44,10 +44,14 @@ import time
 
 import numpy as np
 
+import pytest
+
 from graphutil import HANG_WATCHDOG_S, leftover_pids, pid_alive, start_flight, wait_sim_time
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
+
+pytestmark = pytest.mark.graph
 
 DURATION_S = 30
 RATE_HZ = 200

@@ -15,6 +15,8 @@ from graphutil import fly, leftover_pids, odom_position, read_bag_rosbags, tilt_
 
 from quad_msgs_py import topics as T
 
+pytestmark = pytest.mark.graph
+
 DURATION = 100.0
 RATE = 200.0
 STEPS = int(DURATION * RATE)

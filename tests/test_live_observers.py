@@ -1,19 +1,27 @@
 """`quad observer start|stop` on a live lockstep graph: a user's class (the README's own
 example) joins mid-flight, a built-in observer leaves; both are scored over the time they
-ran, and the joined observer's estimates equal its class re-run offline from the bag."""
+ran, and the joined observer's estimates equal its class re-run offline from the bag.
+Observers slow to start (constructor, first update) join without a lockstep timeout.
+
+Each flight carries the `Pacer` fixture observer (tests/observer_fixtures.py), which keeps
+the lockstep graph at most a few times real time: the `quad observer` CLI takes seconds
+to start, and the flight must not end before it acts, however fast the machine."""
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
 import numpy as np
 
-from graphutil import (HANG_WATCHDOG_S, graph_session, leftover_pids, pid_alive, quad,
-                       start_flight)
+import pytest
+
+from graphutil import (HANG_WATCHDOG_S, PACER, fixture_env, graph_session, leftover_pids,
+                       pid_alive, quad, start_flight)
 
 from quad_msgs_py import convert as C
+
+pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 200.0
@@ -32,11 +40,10 @@ def readme_observer_module(folder: Path) -> Path:
 def test_start_a_user_class_and_stop_a_builtin_mid_flight(tmp_path):
     import sys
     user_dir = readme_observer_module(tmp_path)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(user_dir), os.environ.get('PYTHONPATH', '')]))
+    env = fixture_env(user_dir)
     out = tmp_path / 'run'
     proc, graph = start_flight(out, '--duration', str(DURATION_S), '--observers',
-                               'smo,ekf,shlnn', '--feedback', 'smo', env=env)
+                               'smo,ekf,shlnn,pacer', '--feedback', 'smo', *PACER, env=env)
     session = graph_session(graph['domain_id'])
     try:
         session.wait_sim_time(2.0)
@@ -109,4 +116,60 @@ def test_start_a_user_class_and_stop_a_builtin_mid_flight(tmp_path):
     final = json.loads((out / 'graph.json').read_text())
     assert 'lowpass' in final['nodes'] and not final['live']
     assert not pid_alive(final['nodes']['shlnn']['pid'])
+    assert leftover_pids(out) == []
+
+
+def test_observers_slow_to_start_join_without_a_lockstep_timeout(tmp_path):
+    """Start-up latency never fires a lockstep watchdog: an observer whose constructor takes
+    3 s and one whose first update takes 3 s (both beyond run.timeout_s = 2 s) are started
+    into a running lockstep graph at once. Each joins when it is ready (its writers matched,
+    its inputs heard, the plant's reader of its estimates matched), the plant waits for its
+    first estimate as start-up (run.startup_timeout_s), and the flight has no timeout: every
+    step from k0 on is in the bag, the held measurement each class returns."""
+    import subprocess
+    import sys
+    from observer_fixtures import SLOW_S
+    env = fixture_env()
+    duration_s = 30
+    out = tmp_path / 'run'
+    # pace 1: the 30 s flight lasts at least 30 s of wall time, ample for the two CLIs
+    proc, graph = start_flight(out, '--duration', str(duration_s), '--observers', 'smo,pacer',
+                               '--feedback', 'smo', *PACER, '--set', 'pacer.pace=1', env=env)
+    joiners = {'slowinit': 'SlowConstructor', 'slowstep': 'SlowFirstUpdate'}
+    try:
+        with graph_session(graph['domain_id']) as session:
+            session.wait_sim_time(1.0)
+        starts = {name: subprocess.Popen(
+            [sys.executable, '-m', 'quad_bringup.cli', 'observer', 'start',
+             f'observer_fixtures:{cls}', '--name', name, '--run', str(out)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for name, cls in joiners.items()}
+        k0 = {}
+        for name, start in starts.items():
+            stdout, stderr = start.communicate(timeout=HANG_WATCHDOG_S)
+            assert start.returncode == 0, stderr
+            k0[name] = int(re.search(r'joined at step (\d+)', stdout).group(1))
+        _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-3000:]
+    n = int(duration_s * RATE)
+    score = json.loads((out / 'score.json').read_text())
+    assert score['outcome'] == 'completed' and score['steps'] == n
+    assert score['plant']['timeouts'] == 0, score['events']
+    assert sorted(e['kind'] for e in score['events']) == ['join', 'join'], score['events']
+    from quad_bringup.score import FlightData
+    data = FlightData(out / 'flight')
+    for name, k_join in k0.items():
+        assert 0 < k_join < n, k0
+        assert f'{name} joins at step {k_join}' in ' '.join(e['detail'] for e in score['events'])
+        recorded = data.estimates[name]
+        assert sorted(recorded) == [C.stamp_ns(k, RATE) for k in range(k_join, n)], name
+        for k in (k_join, k_join + 1, n - 1):
+            stamp = C.stamp_ns(k, RATE)
+            assert np.allclose(recorded[stamp][0::2], data.measurement[stamp], rtol=0,
+                               atol=1e-9), (name, k)
+    # the slow first update held the graph for its SLOW_S (start-up), within one flight
+    assert SLOW_S > float(json.loads((out / 'config.json').read_text())['run']['timeout_s'])
     assert leftover_pids(out) == []

@@ -16,6 +16,8 @@ from graphutil import fly, leftover_pids, read_bag_rosbags
 from quad_msgs_py import topics as T
 from quad_observers.weights import file_sha256, shipped_path
 
+pytestmark = pytest.mark.graph
+
 OBSERVERS = ('mlnn', 'shlnn', 'ekf', 'smo')
 SHORT_S = 20.0
 

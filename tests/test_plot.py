@@ -16,7 +16,7 @@ import zlib
 import numpy as np
 import pytest
 
-from graphutil import fly, read_bag_rosbags
+from graphutil import flies_the_graph, fly, read_bag_rosbags
 
 from quad_bringup import plot as P
 from quad_bringup.bag import BagWriter, open_bag, qos_yaml
@@ -32,6 +32,7 @@ PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 
 @pytest.fixture(scope='module')
+@flies_the_graph
 def flight(tmp_path_factory):
     run = fly(tmp_path_factory.mktemp('plot') / 'run', '--duration', str(DURATION_S),
               '--observers', ','.join(OBSERVERS), '--feedback', 'smo', '--seed', '3')

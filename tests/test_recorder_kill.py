@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from graphutil import leftover_pids, read_bag_rosbags, signal_mid_flight
 
 from quad_msgs_py import topics as T
+
+pytestmark = pytest.mark.graph
 
 
 def test_sigkilled_recorder_leaves_a_recovered_bag_scoring_up_to_t_minus_1s(tmp_path):

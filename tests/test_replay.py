@@ -10,6 +10,8 @@ from graphutil import fly, leftover_pids, quad, read_bag_rosbags
 
 from quad_msgs_py import topics as T
 
+pytestmark = pytest.mark.graph
+
 OBSERVERS = 'mlnn,ekf,smo'
 DURATION = '10'
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graphutil import fly, read_bag_rosbags
+from graphutil import flies_the_graph, fly, read_bag_rosbags
 
 from quad_bringup.score import ScoreError, format_table, score_bag
 from quad_bringup.summary import (
@@ -55,11 +55,13 @@ def session_flight(tmp_path_factory, key: str) -> Path:
 
 
 @pytest.fixture(scope='module')
+@flies_the_graph
 def run_a1(tmp_path_factory):
     return session_flight(tmp_path_factory, 'A1')
 
 
 @pytest.fixture(scope='module')
+@flies_the_graph
 def runs(tmp_path_factory, run_a1):
     return {'A1': run_a1, **{k: session_flight(tmp_path_factory, k) for k in ('A2', 'B1')}}
 

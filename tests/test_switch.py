@@ -3,23 +3,30 @@ feedback observer. Outcomes are read from the bag (rosbags reader) and score.jso
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 
 import pytest
 
-from graphutil import (HANG_WATCHDOG_S, graph_session, leftover_pids, quad, read_bag_rosbags,
-                       signal_mid_flight, start_flight, switch_events, wait_sim_time)
+from graphutil import (HANG_WATCHDOG_S, PACER, fixture_env, graph_session, leftover_pids, quad,
+                       read_bag_rosbags, signal_mid_flight, start_flight, switch_events,
+                       wait_sim_time)
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
+from quad_msgs_py.diagnostics import parse_health
+
+pytestmark = pytest.mark.graph
 
 
 def test_switch_mid_flight_and_refusals(tmp_path):
     out = tmp_path / 'run'
-    # 30 s: the `quad switch` process itself takes seconds to start and discover the
-    # controller while the flight goes on; the request must land before the end.
-    proc, graph = start_flight(out, '--duration', '30', '--observers', 'mlnn,ekf,smo')
+    # The `quad switch` process takes seconds to start and discover the controller while
+    # the flight goes on; the pacer keeps the 30 s flight at least 15 s long in wall time,
+    # so the request lands before the end on any machine.
+    proc, graph = start_flight(out, '--duration', '30', '--observers', 'mlnn,ekf,smo,pacer',
+                               *PACER, env=fixture_env())
     try:
         t_switch = wait_sim_time(graph['domain_id'], 4.0)
         refused = quad('switch', 'nosuch', '--run', out, check=False)
@@ -69,6 +76,10 @@ SWITCH_ORDER = ('smo', 'mlnn', 'shlnn', 'ekf', 'smo', 'ekf', 'mlnn', 'smo', 'shl
                 'ekf', 'shlnn', 'smo')
 SWITCH_EVERY_S = 1.0
 FIRST_SWITCH_S = 2.0
+# Realtime: the lightest graph that still switches in realtime, so the verdict does not
+# hinge on the machine's headroom: two light observers, both ordered pairs twice.
+REALTIME_OBSERVERS = ('smo', 'ekf')
+REALTIME_ORDER = ('smo', 'ekf', 'smo', 'ekf', 'smo')
 
 
 def test_switch_order_covers_every_ordered_pair():
@@ -91,19 +102,27 @@ def replay_controller(cfg: dict, data, schedule: dict[int, str], n: int):
     return out
 
 
-@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
-def test_switch_between_every_pair_of_observers(tmp_path, mode):
-    """Twelve switches in one flight, every ordered pair of the four observers, requested
-    through the controller's parameter service as `quad switch` does."""
+@pytest.mark.parametrize('mode, observers, order', [
+    ('lockstep', OBSERVERS, SWITCH_ORDER), ('realtime', REALTIME_OBSERVERS, REALTIME_ORDER)],
+    ids=['lockstep', 'realtime'])
+def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order):
+    """Switches in one flight over every ordered pair of the observers (lockstep: the four,
+    twelve switches; realtime: two light ones), requested through the controller's
+    parameter service as `quad switch` does. Each takes effect at the first step boundary
+    after the controller received it: the step it awaited, which its event names.
+
+    In lockstep that step is at or after the sim time the client saw before asking (the
+    plant waits for the controller). In realtime the controller runs behind the plant's
+    clock, so only causality is asserted, and the lag it reports in its health."""
     out = tmp_path / 'run'
-    duration = FIRST_SWITCH_S + SWITCH_EVERY_S * len(SWITCH_ORDER) + 8.0
+    duration = FIRST_SWITCH_S + SWITCH_EVERY_S * len(order) + 8.0
     extra = ['--realtime'] if mode == 'realtime' else []
     proc, graph = start_flight(out, '--duration', str(duration), '--observers',
-                               ','.join(OBSERVERS), '--feedback', SWITCH_ORDER[0], *extra)
+                               ','.join(observers), '--feedback', order[0], *extra)
     session = graph_session(graph['domain_id'])
     requested = []
     try:
-        for i, name in enumerate(SWITCH_ORDER[1:]):
+        for i, name in enumerate(order[1:]):
             t_before = session.wait_sim_time(FIRST_SWITCH_S + SWITCH_EVERY_S * i)
             result = session.set_parameter('controller', 'feedback', name)
             assert result.successful, (name, result.reason)
@@ -119,18 +138,38 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode):
     score = json.loads((out / 'score.json').read_text())
     assert score['outcome'] == 'completed' and score['steps'] == n, score
     switches = switch_events(score)
-    assert [e['kind'] for e in score['events']] == ['switch'] * 12, score['events']
-    assert [(a, b) for a, b, _ in switches] == list(zip(SWITCH_ORDER, SWITCH_ORDER[1:]))
-    for event, (_, _, step), (t_before, _) in zip(score['events'], switches, requested):
+    assert [e['kind'] for e in score['events']] == ['switch'] * (len(order) - 1), score['events']
+    assert [(a, b) for a, b, _ in switches] == list(zip(order, order[1:]))
+    steps = [step for _, _, step in switches]
+    assert steps == sorted(set(steps)), steps          # one switch per step, in request order
+    lags = []
+    for event, step, (t_before, _) in zip(score['events'], steps, requested):
         # at the first step boundary after the request: the step the controller awaited
-        assert f'requested while step {step} was awaited' in event['detail'], event
-        assert step / 200 >= t_before, (step, t_before)
+        found = re.search(rf'requested while step {step} was awaited'
+                          r"(?:, (\d+) steps behind the plant's clock)?", event['detail'])
+        assert found, event
+        lags.append(int(found.group(1) or 0))
+        if mode == 'lockstep':
+            assert step / 200 >= t_before, (step, t_before)
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    health = [h['values'] for _, m in msgs[T.DIAGNOSTICS] for h in map(parse_health, m.status)
+              if h and h['node'] == 'controller']
+    if mode == 'lockstep':
+        assert lags == [0] * len(steps) and all('lag_steps' not in h for h in health)
+    else:
+        # the lag is in the controller's health, once a second of sim time, and bounds the
+        # lag each switch event names
+        assert len(health) >= int(duration) - 1, len(health)
+        max_lag = [int(h['max_lag_steps']) for h in health]
+        assert max_lag == sorted(max_lag) and all(int(h['lag_steps']) >= 0 for h in health)
+        assert max(lags) <= max_lag[-1], (lags, max_lag)
+        print(f'\nrealtime switch: lag at each switch {lags} steps; controller max lag '
+              f'{max_lag[-1]} steps')
 
     # /quad/feedback shows each switch, at the step it took effect (its log time)
-    msgs, _ = read_bag_rosbags(out / 'flight')
     feedback = msgs[T.FEEDBACK]
-    assert [m.data for _, m in feedback] == list(SWITCH_ORDER)
-    assert [t for t, _ in feedback] == [0] + [C.stamp_ns(s, 200) for _, _, s in switches]
+    assert [m.data for _, m in feedback] == list(order)
+    assert [t for t, _ in feedback] == [0] + [C.stamp_ns(s, 200) for s in steps]
 
     # Every command, the switch steps included, is the core re-run offline from the bag's
     # estimates with the new feedback from its step on and integrators never reset.

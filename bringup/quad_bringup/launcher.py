@@ -8,7 +8,7 @@ followed by SIGCONT, so a stopped process gets it too).
 Watchdogs (wall time): before step 0, `run.startup_timeout_s` (the plant aborts then);
 after it, a run ends when neither the recorder's progress nor /diagnostics (the plant's
 health, 1 Hz of sim time, and every node's events) has moved for
-timeout_s * (number of nodes + 2) + 10 s (a SIGSTOPped plant), or when the recorder has not
+timeout_s * (number of nodes + 2) + startup_timeout_s + 10 s (a SIGSTOPped plant), or when the recorder has not
 finished `recorder_grace_s` after the plant's end report (a stopped or wedged recorder: it is
 stopped and its bag recovered).
 """
@@ -43,9 +43,11 @@ def recorder_grace_s(cfg: dict) -> float:
 
 
 def stall_limit_s(cfg: dict, n_nodes: int) -> float:
-    """No step for this long after step 0 ends the run (the plant's own timeouts, one node
-    after another, take at most timeout_s each)."""
-    return float(cfg['run']['timeout_s']) * (n_nodes + 2) + 10.0
+    """No step for this long after step 0 ends the run: the plant's own timeouts, one node
+    after another, take at most timeout_s each, and a participant's first delivery (an
+    observer joining in flight) may take run.startup_timeout_s."""
+    run = cfg['run']
+    return float(run['timeout_s']) * (n_nodes + 2) + float(run['startup_timeout_s']) + 10.0
 
 
 def _die_with_parent():

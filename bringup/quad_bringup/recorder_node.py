@@ -9,7 +9,9 @@ It finishes the bag and exits once the plant's /quad/sync/end has been received 
 per-step topic has reached the last step (or, for a topic whose publisher died, after
 `run.timeout_s` without new messages); SIGINT/SIGTERM also finish the bag.
 A per-step topic silent for `run.timeout_s` (wall) while others advance (its publisher died
-or stalls) no longer holds the progress back; it counts again as soon as it speaks.
+or stalls) no longer holds the progress back; it counts again as soon as it speaks. Until
+a topic's first message (at step 0, or from an observer's join step) the limit is
+`run.startup_timeout_s`: a first delivery is start-up, as in the plant's barrier.
 Observers started in flight (quad_msgs_py.membership): the recorder adds the topic to the
 bag on the launcher's `add`, before the observer exists, counts it from its join step k0 and
 stops counting it when it has left.
@@ -48,6 +50,7 @@ class RecorderNode(QuadNode):
         self.writer = BagWriter(bag_dir, flush_interval_ns=flush_interval_ns(config))
         self.writer.add_metadata('quad_run', {'config': json.dumps(run_metadata, sort_keys=True)})
         self.timeout_s = float(config['run']['timeout_s'])
+        self.startup_timeout_s = float(config['run']['startup_timeout_s'])
         # Stamps beyond the flight's last step (or negative) cannot be a step of this run.
         run = config['run']
         self.last_stamp_ns = C.stamp_ns(int(round(float(run['duration_s']) * self.rate_hz)),
@@ -57,6 +60,7 @@ class RecorderNode(QuadNode):
         self.behind_since: dict[str, float] = {}   # wall time a topic was first seen behind
         self.last_check = time.monotonic()
         self.silent: set[str] = set()          # per-step topics progress no longer waits for
+        self.first_pending = set(self.last_step)   # per-step topics not heard from yet
         self.recorded: set[str] = set()
         for topic, type_name in T.recorded_topics(self.observer_names):
             self.record(topic, type_name)
@@ -88,9 +92,12 @@ class RecorderNode(QuadNode):
         if change['action'] == M.JOINED:     # complete up to k0 - 1: it owes nothing earlier
             self.last_step[topic] = max(self.last_step.get(topic, -1), change['step'] - 1)
             self.last_heard[topic] = time.monotonic()
+            if self.last_step[topic] < change['step']:
+                self.first_pending.add(topic)
         else:
             self.last_step.pop(topic, None)
             self.silent.discard(topic)
+            self.first_pending.discard(topic)
         self.update_progress()
 
     def on_message(self, topic: str, data: bytes):
@@ -123,6 +130,7 @@ class RecorderNode(QuadNode):
             k = self.step_of(stamp)
             if k > self.last_step[topic]:
                 self.last_step[topic] = k
+                self.first_pending.discard(topic)
                 if k > self.progress + PROGRESS_EVERY_STEPS - 1 or self.end_info:
                     self.update_progress()
 
@@ -143,10 +151,10 @@ class RecorderNode(QuadNode):
                 self.behind_since.pop(topic, None)
                 continue
             behind = self.behind_since.setdefault(topic, now)
-            if (topic not in self.silent
-                    and now - max(behind, self.last_heard[topic]) > self.timeout_s):
+            limit = self.startup_timeout_s if topic in self.first_pending else self.timeout_s
+            if topic not in self.silent and now - max(behind, self.last_heard[topic]) > limit:
                 self.silent.add(topic)
-                self.event('timeout', f'recorder: {topic} silent for {self.timeout_s} s at '
+                self.event('timeout', f'recorder: {topic} silent for {limit} s at '
                            f'step {k}; progress no longer waits for it')
 
     def event(self, kind: str, detail: str, stamp_ns: int | None = None):

@@ -27,12 +27,14 @@ def active_observers(config: dict) -> list[str]:
     return names
 
 
-def graph_plan(observers: list[str], feedback: str,
-               replay: bool = False) -> dict[str, dict[str, set[str]]]:
+def graph_plan(observers: list[str], feedback: str, replay: bool = False,
+               realtime: bool = False) -> dict[str, dict[str, set[str]]]:
     """{node: {'pub': topics, 'sub': topics}} for a run with these observer nodes.
 
     replay: `quad replay`'s graph: the plant node plays a recorded flight (the plant's and
-    the controller's topics) and there is no controller."""
+    the controller's topics) and there is no controller.
+    realtime: the controller also hears /clock, to report how many steps it lags the
+    plant's wall-clock stepping (in lockstep it cannot lag: the plant waits for it)."""
     plan = {
         PLANT: {'pub': {T.CLOCK, T.TRUTH, T.MEASUREMENT, T.WIND, T.ROTOR_SPEEDS, T.DIAGNOSTICS,
                         T.SYNC_END, T.SYNC_READY},
@@ -46,6 +48,8 @@ def graph_plan(observers: list[str], feedback: str,
                    'sub': {t for t, _ in T.recorded_topics(observers)} | {T.SYNC_END}},
         LAUNCHER: {'pub': set(), 'sub': {T.SYNC_PROGRESS, T.SYNC_END}},
     }
+    if realtime:
+        plan[CONTROLLER]['sub'].add(T.CLOCK)
     if replay:
         plan[PLANT]['pub'] |= plan.pop(CONTROLLER)['pub'] - {T.SYNC_READY, T.DIAGNOSTICS}
         plan[PLANT]['sub'].discard(T.ROTOR_CMD)

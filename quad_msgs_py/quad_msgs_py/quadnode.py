@@ -41,7 +41,7 @@ class QuadNode(Node):
         self.observer_names = active_observers(config) + [
             n for n in joining if n not in active_observers(config)]
         self.plan = graph_plan(self.observer_names, config['controller']['feedback'],
-                               is_replay(config))
+                               is_replay(config), run['mode'] == 'realtime')
         self.finished = False
         self._ready_sent = False
         self._publishers_to_match: list = []

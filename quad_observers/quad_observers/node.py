@@ -6,15 +6,15 @@ the estimate stamped t_k on /observers/<name>/estimate. The truth oracle is fed 
 Messages that fail validation are reported on /diagnostics and replaced by the last good
 value; the node never exits on a message.
 
-Started into a running graph (`--join`, by `quad observer start`), it also waits until its
-input subscriptions have matched their publishers, then announces itself; the plant names
-the step k0 it joins at on /quad/sync/joined, and it starts there, reset from y_k0 and
-u_{k0-1}. It exits when the plant says it `left` (`quad observer stop`).
+Started into a running graph (`--join`, by `quad observer start`), it also waits until it
+has received a message on every input topic (so their writers have matched its readers and
+deliver every later step), then announces itself; the plant names the step k0 it joins at
+on /quad/sync/joined, and it starts there, reset from y_k0 and u_{k0-1}. It exits when the
+plant says it `left` (`quad observer stop`).
 """
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -32,9 +32,6 @@ from .registry import load_class, observer_config
 
 MEASUREMENT_KEY = 'y'
 CONTROL_KEY = 'u'
-#: After its readers and writers have matched, a joining observer waits this long (wall)
-#: before announcing itself, so the publishers' side of discovery has matched it too.
-JOIN_SETTLE_S = 0.25
 
 
 class ObserverNode(QuadNode):
@@ -44,7 +41,7 @@ class ObserverNode(QuadNode):
         super().__init__(name, config, joining=(name,) if join else ())
         self.observer_name = name
         self.joining = join
-        self.settle_from = None
+        self.heard: set[str] = set()        # input topics a message has arrived on
         cls = load_class(class_spec or name)
         self.dt = 1.0 / self.rate_hz
         self.core = cls(observer_config(config, name), self.dt)
@@ -66,6 +63,7 @@ class ObserverNode(QuadNode):
 
     # -- inputs --------------------------------------------------------------------------
     def on_measurement(self, msg):
+        self.heard.add(T.MEASUREMENT)
         stamp = self.stamp_of_msg(msg, 'measurement')
         if stamp is None:
             return
@@ -80,6 +78,7 @@ class ObserverNode(QuadNode):
         self.try_step()
 
     def on_control(self, msg):
+        self.heard.add(T.CONTROL)
         stamp = self.stamp_of_msg(msg, 'control')
         if stamp is None:
             return
@@ -90,6 +89,7 @@ class ObserverNode(QuadNode):
             self.try_step()
 
     def on_truth(self, msg):
+        self.heard.add(T.TRUTH)
         stamp = self.stamp_of_msg(msg, 'truth')
         if stamp is None:
             return
@@ -115,14 +115,10 @@ class ObserverNode(QuadNode):
         out = super().unmatched()
         if not self.joining:
             return out
-        out += [f'{sub.topic_name} (no publisher yet)' for sub in self.input_subscriptions
-                if sub.get_publisher_count() < 1]
-        if out:
-            self.settle_from = None
-        elif self.settle_from is None or time.monotonic() - self.settle_from < JOIN_SETTLE_S:
-            self.settle_from = self.settle_from or time.monotonic()
-            out.append('discovery settling')
-        return out
+        # A message received proves its writer matched this reader: a reliable writer then
+        # delivers every later sample, y_k0 and u_{k0-1} included.
+        return out + [f'{sub.topic_name} (nothing received yet)'
+                      for sub in self.input_subscriptions if sub.topic_name not in self.heard]
 
     # -- stepping ----------------------------------------------------------------------------
     def try_step(self):

@@ -4,12 +4,15 @@
 Lockstep barrier for stepping past k: rotor_cmd stamped t_k, every registered observer's
 estimate stamped t_k, and the recorder's progress >= k - recorder_window_steps. A
 participant silent for `run.timeout_s` (wall) is dropped from the barrier (event `timeout`);
-a missing rotor command is then held (zero-order hold).
+a missing rotor command is then held (zero-order hold). A participant's first delivery is
+start-up (imports, discovery, a core's lazy first update): it is allowed
+`run.startup_timeout_s` from the step it first owes, not `run.timeout_s`.
 
-Observers join and leave in flight (quad_msgs_py.membership): on the launcher's `add` the
-plant subscribes to the new estimate topic; when that observer announces itself ready the
-plant names k0 = its next step on /quad/sync/joined and waits for it from k0 on. On
-`remove` it stops waiting at once and says after which step (`left`).
+Observers join and leave in flight (quad_msgs_py.sync): on the launcher's `add` the
+plant subscribes to the new estimate topic; once that observer has announced itself ready
+(its writers matched, its inputs heard) and the plant's own reader of its estimates has
+matched its writer, the plant names k0 = its next step on /quad/sync/joined and waits for
+it from k0 on. On `remove` it stops waiting at once and says after which step (`left`).
 """
 from __future__ import annotations
 
@@ -56,9 +59,14 @@ class PlantNode(QuadNode):
         # The barrier only needs the estimates' stamps: raw subscriptions, no deserialisation.
         self.waiting_for = set(self.observer_names)        # observers in the barrier
         self.observer_step = {}
+        self.estimate_subscriptions = {}
         for name in self.observer_names:
             self.hear_observer(name)
-        self.joining: dict[str, str] = {}         # added, not yet ready: name -> request id
+        self.joining: dict[str, str] = {}         # added, not yet joined: name -> request id
+        self.ready_to_join: list[str] = []        # announced ready; join once heard
+        # Participants that have delivered nothing yet: name -> (first step owed, wall time
+        # from which it is owed); their silence limit is startup_timeout_s.
+        self.first_due: dict[str, tuple[int, float | None]] = {}
         self.pub_joined = self.publisher(T.SYNC_JOINED, String)
         self.listen_sync(on_membership=self.on_membership)
         self.recorder_step = -1
@@ -91,14 +99,15 @@ class PlantNode(QuadNode):
             return
         cmd = self.decode(C.joint_state_to_rotors, msg, stamp, 'rotor_cmd', self.last_cmd)
         if self.put_first(self.commands, CONTROLLER_KEY, stamp, cmd, 'rotor_cmd'):
+            self.first_due.pop('controller', None)
             self.try_advance()
 
     def hear_observer(self, name: str):
         """Subscribe to an observer's estimates (raw: the barrier only needs the stamps)."""
         if name not in self.observer_step:
             self.observer_step[name] = -1
-            self.subscription(T.estimate_topic(name),
-                              lambda data, n=name: self.on_estimate(n, data), raw=True)
+            self.estimate_subscriptions[name] = self.subscription(
+                T.estimate_topic(name), lambda data, n=name: self.on_estimate(n, data), raw=True)
 
     def on_membership(self, change: dict):
         name = change['name']
@@ -112,10 +121,21 @@ class PlantNode(QuadNode):
             self.event('bad_input', f'membership: remove {name!r}: no such observer; ignored')
         else:
             self.joining.pop(name, None)
+            if name in self.ready_to_join:
+                self.ready_to_join.remove(name)
+            self.first_due.pop(name, None)
             self.waiting_for.discard(name)
             self.pub_joined.publish(M.encode(M.LEFT, name, change['request'], self.k))
             self.event('leave', f'{name} left the graph after step {self.k}')
             self.try_advance()
+
+    def join_ready_observers(self):
+        """Join each observer that announced itself ready once this plant's reader of its
+        estimates has matched its writer (so its first estimate cannot be lost)."""
+        for name in list(self.ready_to_join):
+            if self.estimate_subscriptions[name].get_publisher_count() >= 1:
+                self.ready_to_join.remove(name)
+                self.join(name)
 
     def join(self, name: str):
         """A started observer is ready: it owes estimates from the next step k0 on."""
@@ -123,6 +143,7 @@ class PlantNode(QuadNode):
         k0 = self.k + 1
         self.observer_step[name] = k0 - 1
         self.waiting_for.add(name)
+        self.first_due[name] = (k0, None)       # owed from the wall time step k0 is published
         self.pub_joined.publish(M.encode(M.JOINED, name, request, k0))
         self.event('join', f'{name} joins at step {k0}', C.stamp_ns(k0, self.rate_hz))
 
@@ -138,6 +159,7 @@ class PlantNode(QuadNode):
             return
         if step > self.observer_step[name]:
             self.observer_step[name] = step
+            self.first_due.pop(name, None)
         self.try_advance()
 
     def on_progress(self, msg):
@@ -147,12 +169,14 @@ class PlantNode(QuadNode):
             return
         if msg.data > self.recorder_step:
             self.recorder_step = int(msg.data)
+            self.first_due.pop(RECORDER, None)
             self.try_advance()
 
     def on_ready_msg(self, msg):
         self.announced.add(msg.data)
-        if msg.data in self.joining:
-            self.join(msg.data)
+        if msg.data in self.joining and msg.data not in self.ready_to_join:
+            self.ready_to_join.append(msg.data)
+            self.join_ready_observers()
 
     # -- stepping -------------------------------------------------------------------------
     def missing(self) -> list[str]:
@@ -206,6 +230,9 @@ class PlantNode(QuadNode):
         self.pub_rotors.publish(C.rotors_to_joint_state(s.rotor_speeds, s.thrusts, stamp))
         self.pub_clock.publish(C.clock_msg(stamp))
         self.wait_started = time.monotonic()
+        for who, (k_first, since) in self.first_due.items():
+            if since is None and k_first <= s.k:
+                self.first_due[who] = (k_first, self.wait_started)
         if s.k % int(round(self.rate_hz)) == 0:
             self.report_health()
 
@@ -236,24 +263,39 @@ class PlantNode(QuadNode):
                            f' s: {missing}; unmatched publishers: {self.unmatched()}', 0)
                 self.end('aborted', f'startup timeout waiting for {missing}')
             return
+        self.join_ready_observers()
         if not self.lockstep:
             return
-        if now - self.wait_started > self.timeout_s:
-            for who in self.missing():
-                self.timeouts += 1
-                self.event('timeout', f'{who} silent for {self.timeout_s} s at step {self.k}; '
-                           'no longer waiting for it', C.stamp_ns(self.k, self.rate_hz))
-                if who == 'controller':
-                    self.controller_in_barrier = False
-                elif who == RECORDER:
-                    self.recorder_in_barrier = False
-                else:
-                    self.waiting_for.discard(who)
+        dropped = False
+        for who in self.missing():
+            k_first, since = self.first_due.get(who, (None, None))
+            if k_first is not None:
+                if since is None or now - since <= self.startup_timeout_s:
+                    continue
+                detail = (f'{who} delivered nothing within {self.startup_timeout_s} s of step '
+                          f'{k_first}, its first (run.startup_timeout_s)')
+                del self.first_due[who]
+            elif now - self.wait_started > self.timeout_s:
+                detail = f'{who} silent for {self.timeout_s} s at step {self.k}'
+            else:
+                continue
+            self.timeouts += 1
+            self.event('timeout', f'{detail}; no longer waiting for it',
+                       C.stamp_ns(self.k, self.rate_hz))
+            if who == 'controller':
+                self.controller_in_barrier = False
+            elif who == RECORDER:
+                self.recorder_in_barrier = False
+            else:
+                self.waiting_for.discard(who)
+            dropped = True
+        if dropped:
             self.wait_started = now
             self.try_advance()
 
     def start(self):
         self.started = True
+        self.first_due = {who: (0, None) for who in ['controller', RECORDER, *self.waiting_for]}
         self.get_logger().info(f'all {len(self.expected)} nodes ready: step 0 '
                                f'({self.config["run"]["mode"]})')
         self.publish_step()

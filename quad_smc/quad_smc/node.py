@@ -14,6 +14,11 @@ launcher's `add` on (quad_msgs_py.membership).
   delivered step k `controller.fallback_timeout_s` (wall) after another observer did, the
   controller switches to the first observer of `controller.fallback_order` (then any other)
   that has step k: a `fallback` event with the reason, /quad/feedback.
+- Realtime: the plant steps on the wall clock and the controller runs behind it (the
+  pipeline plant -> observers -> controller takes time, more on a busy machine). The
+  controller hears /clock and reports, in its 1 Hz health, `lag_steps` (the plant's latest
+  step minus the step it just computed) and `max_lag_steps` over the flight; a `switch`
+  event names the step awaited when the request arrived and that lag.
 """
 from __future__ import annotations
 
@@ -68,10 +73,24 @@ class ControllerNode(QuadNode):
         self.declare_parameter('feedback', self.feedback)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(0.05, self.on_watchdog)
+        self.clock_step = None                  # realtime: the plant's latest step heard
+        self.max_lag_steps = 0
+        if config['run']['mode'] == 'realtime':
+            self.subscription(T.CLOCK, self.on_clock, raw=True)
         self.start_handshake()
         self.pub_feedback.publish(String(data=self.feedback))
 
     # -- inputs ------------------------------------------------------------------------------
+    def on_clock(self, data: bytes):
+        try:
+            self.clock_step = self.step_of(C.raw_stamp_ns(data))
+        except C.MessageError as exc:
+            self.event('bad_input', f'/clock: {exc}; skipped')
+
+    def lag_steps(self, k: int) -> int:
+        """How many steps the plant's clock is ahead of step k (0 in lockstep)."""
+        return 0 if self.clock_step is None else max(0, self.clock_step - k)
+
     def hear_observer(self, name: str):
         if name not in self.latest_step:
             self.latest_step[name] = -1
@@ -149,7 +168,7 @@ class ControllerNode(QuadNode):
                 return SetParametersResult(
                     successful=False, reason=f'{name} is not publishing ({heard}; the '
                                              f'controller is at step {self.next_step})')
-            self.requested = (name, self.next_step)
+            self.requested = (name, self.next_step, self.lag_steps(self.next_step))
         return SetParametersResult(successful=True)
 
     # -- stepping ----------------------------------------------------------------------------
@@ -158,8 +177,10 @@ class ControllerNode(QuadNode):
             k = self.next_step
             stamp = C.stamp_ns(k, self.rate_hz)
             if self.requested is not None and self.requested[0] != self.feedback:
-                self.change_feedback(self.requested[0], 'switch',
-                                     f'requested while step {self.requested[1]} was awaited')
+                name, awaited, lag = self.requested
+                lagging = f', {lag} steps behind the plant\'s clock' if lag else ''
+                self.change_feedback(name, 'switch',
+                                     f'requested while step {awaited} was awaited{lagging}')
             self.requested = None
             if not self.estimates.has(self.feedback, stamp):
                 return
@@ -174,12 +195,17 @@ class ControllerNode(QuadNode):
             self.pub_control.publish(C.control_to_wrench(out.U, stamp))
             self.pub_reference.publish(C.state_to_odometry(out.reference, stamp))
             self.next_step = k + 1
+            if self.clock_step is not None:
+                self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))
             self.estimates.discard_before(C.stamp_ns(k + 1, self.rate_hz))
             self.waiting_since = (time.monotonic() if any(
                 self.estimates.has(n, C.stamp_ns(k + 1, self.rate_hz))
                 for n in self.observer_names) else None)
             if k % int(round(self.rate_hz)) == 0:
-                self.health(stamp, {'step': k, 'U1': float(out.U[0])})
+                values = {'step': k, 'U1': float(out.U[0])}
+                if self.clock_step is not None:
+                    values.update(lag_steps=self.lag_steps(k), max_lag_steps=self.max_lag_steps)
+                self.health(stamp, values)
 
     def change_feedback(self, name: str, kind: str, why: str):
         old, self.feedback = self.feedback, name
