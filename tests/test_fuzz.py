@@ -46,7 +46,8 @@ import numpy as np
 
 import pytest
 
-from graphutil import HANG_WATCHDOG_S, leftover_pids, pid_alive, start_flight, wait_sim_time
+from graphutil import (HANG_WATCHDOG_S, PACER, fixture_env, leftover_pids, pid_alive,
+                       start_flight, wait_sim_time)
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
@@ -372,8 +373,11 @@ def _bad_input_events(diagnostics):
 def test_fuzzed_inputs_no_node_exits_plant_stays_finite(tmp_path):
     wall0 = time.monotonic()
     out = tmp_path / 'run'
+    # the pacer: the flight lasts at least DURATION_S / 2 of wall time, so the fuzzing (about
+    # 6 s) ends before the flight does on any machine
     proc, graph = start_flight(out, '--duration', str(DURATION_S), '--rate', str(RATE_HZ),
-                               '--observers', ','.join(OBSERVERS), '--feedback', FEEDBACK)
+                               '--observers', ','.join(OBSERVERS + ('pacer',)),
+                               '--feedback', FEEDBACK, *PACER, env=fixture_env())
     nodes = graph['nodes']
     try:
         assert set(nodes) >= {'plant', 'controller', 'recorder', *OBSERVERS}, nodes

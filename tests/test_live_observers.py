@@ -87,7 +87,10 @@ def test_start_a_user_class_and_stop_a_builtin_mid_flight(tmp_path):
     lowpass, shlnn = score['mse']['lowpass'], score['mse']['shlnn']
     assert lowpass['t_start'] == k0 / RATE and lowpass['n'] == n - k0
     assert lowpass['t_end'] == (n - 1) / RATE
-    assert shlnn['t_start'] == 0.0 and k_left / RATE <= shlnn['t_end'] <= k_left / RATE + 0.05
+    # `left after step k`: the barrier awaited it up to step k - 1; its estimate for k (the
+    # plant's step when the remove came) may or may not have been sent before it exited
+    assert shlnn['t_start'] == 0.0
+    assert (k_left - 1) / RATE <= shlnn['t_end'] <= k_left / RATE + 0.05, (shlnn, k_left)
     assert score['mse']['smo']['n'] == score['mse']['ekf']['n'] == n
 
     # The recorder had the topic before the first estimate: every step from k0 is in the bag,

@@ -60,7 +60,12 @@ def test_sigkill_of_the_feedback_observer_falls_back_and_flies_on(tmp_path):
     fallbacks = [e for e in score['events'] if e['kind'] == 'fallback']
     assert len(fallbacks) == 1 and 'mlnn -> shlnn' not in fallbacks[0]['detail']
     assert 'mlnn -> ekf' in fallbacks[0]['detail'], fallbacks   # the configured order, shlnn absent
-    assert fallbacks[0]['t'] - t_kill < 0.5, (fallbacks[0]['t'], t_kill)
+    # at the first step the dead observer did not deliver (causal, not the client's view of
+    # the clock when it sent the signal): the step after its last estimate in the bag (within
+    # a step: a SIGKILL inside a publish can reach the recorder and not the controller)
+    last_mlnn = score['mse']['mlnn']['t_end']
+    assert last_mlnn >= t_kill - 0.5 and 0 <= fallbacks[0]['t'] - last_mlnn <= 2.5 / 200, \
+        (fallbacks[0]['t'], last_mlnn, t_kill)
     msgs, _ = read_bag_rosbags(out / 'flight')
     assert [m.data for _, m in msgs[T.FEEDBACK]] == ['mlnn', 'ekf']
     for topic in (T.TRUTH, T.CONTROL, T.estimate_topic('ekf'), T.estimate_topic('smo')):

@@ -7,10 +7,9 @@ followed by SIGCONT, so a stopped process gets it too).
 
 Watchdogs (wall time): before step 0, `run.startup_timeout_s` (the plant aborts then);
 after it, a run ends when neither the recorder's progress nor /diagnostics (the plant's
-health, 1 Hz of sim time, and every node's events) has moved for
-timeout_s * (number of nodes + 2) + startup_timeout_s + 10 s (a SIGSTOPped plant), or when the recorder has not
-finished `recorder_grace_s` after the plant's end report (a stopped or wedged recorder: it is
-stopped and its bag recovered).
+health, 1 Hz of sim time, and every node's events) has moved for `stall_limit_s` (a
+SIGSTOPped plant), or when the recorder has not finished `recorder_grace_s` after the
+plant's end report (a stopped or wedged recorder: it is stopped and its bag recovered).
 """
 from __future__ import annotations
 
