@@ -202,7 +202,7 @@ STEPS = 60
 
 @pytest.fixture(scope='module')
 def full_bag(tmp_path_factory):
-    """A finished bag with every SPEC message type, one mid-flight topic and a metadata
+    """A finished bag with every graph message type, one mid-flight topic and a metadata
     record; returns (bag_dir, expected) where expected[topic] = [(t_ns, msg, data), ...]."""
     bag_dir = tmp_path_factory.mktemp('full') / 'flight'
     expected: dict[str, list] = {topic: [] for topic in SPEC_TYPES}

@@ -163,7 +163,7 @@ def check_observer(out, sig, r):
     assert score['mse']['smo']['t_end'] >= DURATION_S - 0.01
     assert not (out / 'flight.raw').exists()               # the recorder finished it itself
     # the recorder stopped holding its progress back for the estimate topic, and says so
-    # in /diagnostics (SPEC: every timeout event goes to /diagnostics and score.json); it
+    # in /diagnostics (every timeout event goes to /diagnostics and score.json); it
     # is the only topic it gave up on
     mine = events(score, 'timeout', 'recorder:')
     assert [e for e in mine if ekf in e['detail']] and all(ekf in e['detail'] for e in mine), \

@@ -2,7 +2,7 @@
 
 Three 100 s flights (SMO feedback twice, truth-oracle feedback once) are shared by the
 tests of this module; every assertion reads the recorded bag with the independent
-`rosbags` reader (or the run folder the SPEC defines), never the nodes' own state.
+`rosbags` reader (or the run folder `quad fly` writes), never the nodes' own state.
 """
 from __future__ import annotations
 

@@ -76,7 +76,7 @@ def test_plot_bag_writes_valid_small_pngs(bag, tmp_path):
         assert 10_000 < p.stat().st_size < 400_000, (p, p.stat().st_size)
         w, h = png_size(p)
         assert 400 <= w <= 1000 and 300 <= h <= 800, (p, w, h)
-    # default folder: RUN/plots next to RUN/flight (SPEC: DIR/plots/*.png)
+    # default folder: RUN/plots next to RUN/flight (README.md "Command line": DIR/plots/*.png)
     assert P.default_out_dir(bag) == bag.parent / 'plots'
     assert P.default_out_dir(next(bag.glob('*.mcap'))) == bag.parent / 'plots'
 

@@ -1,4 +1,4 @@
-"""The `quad` command (SPEC.md "Command line")."""
+"""The `quad` command (README.md "Command line")."""
 from __future__ import annotations
 
 import argparse

@@ -1,6 +1,6 @@
 """The same core classes as the graph, stepped in one process in the graph's order.
 
-Order of one step k (SPEC "One step"): plant sample k -> every observer steps with y_k and
+Order of one step k (README.md "One step k"): plant sample k -> every observer steps with y_k and
 u_{k-1} -> controller computes u_k from the feedback observer's estimate -> plant applies
 rotor_cmd_k and integrates to k+1.
 

@@ -1,4 +1,4 @@
-"""The recorder node: every topic of the SPEC table into a rosbag2 MCAP bag, losslessly.
+"""The recorder node: every topic of the README.md "Topics" table into a rosbag2 MCAP bag, losslessly.
 
 Raw (serialized) subscriptions: messages go to the bag without being deserialized; the
 log time of each message is its header stamp (sim time), so a bag is the same run after

@@ -28,7 +28,7 @@ def run_folder_name(case: str, seed: int, feedback: str) -> str:
 
 
 def fly_run(cfg: dict, out_dir, engine: str) -> dict:
-    """One flight into a run folder (the SPEC's layout); returns its score."""
+    """One flight into a run folder (the layout of `quad fly`); returns its score."""
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()):
         raise FileExistsError(f'{out_dir} exists already: choose a new --out')

@@ -1,6 +1,6 @@
 """Topic names, frames, observer names and message types of the quadsitl graph.
 
-The one source of truth for the SPEC's topic table: every node, the recorder, the scorer
+The one source of truth for the topic table (README.md "Topics"): every node, the recorder, the scorer
 and the tools take names and types from here, never from string literals of their own.
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ import functools
 import importlib
 import re
 
-# --- fixed topics (SPEC "Topics" table) -------------------------------------------------
+# --- fixed topics (README.md "Topics") -------------------------------------------------
 CLOCK = '/clock'
 TRUTH = '/quad/truth'
 MEASUREMENT = '/quad/measurement'
@@ -86,7 +86,7 @@ def observer_from_topic(topic: str) -> str | None:
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 ESTIMATE_TYPE = ODOMETRY_TYPE
 
-#: topic -> ROS 2 type name, for the fixed topics of the SPEC table (estimates: ESTIMATE_TYPE).
+#: topic -> ROS 2 type name, for the fixed topics of the table (estimates: ESTIMATE_TYPE).
 MESSAGE_TYPES = {
     CLOCK: 'rosgraph_msgs/msg/Clock',
     TRUTH: ODOMETRY_TYPE,
@@ -100,7 +100,7 @@ MESSAGE_TYPES = {
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
-# SPEC table order; estimates go between the controller's topics and /quad/feedback.
+# README.md "Topics" table order; estimates go between the controller's topics and /quad/feedback.
 _BEFORE_ESTIMATES = (CLOCK, TRUTH, MEASUREMENT, WIND, ROTOR_SPEEDS, ROTOR_CMD, CONTROL,
                      REFERENCE)
 _AFTER_ESTIMATES = (FEEDBACK, DIAGNOSTICS)
@@ -117,7 +117,7 @@ def type_of(topic: str) -> str:
         return t
     if observer_from_topic(topic) is not None:
         return ESTIMATE_TYPE
-    raise ValueError(f'unknown topic {topic!r}: not in the SPEC topic table')
+    raise ValueError(f'unknown topic {topic!r}: not in the topic table (README.md "Topics")')
 
 
 @functools.lru_cache(maxsize=None)
@@ -153,7 +153,7 @@ def _estimate_entries(observers) -> list[tuple[str, str]]:
 
 
 def recorded_topics(observers) -> list[tuple[str, str]]:
-    """(topic, type name) of every topic the recorder records, in SPEC table order.
+    """(topic, type name) of every topic the recorder records, in the topic table's order.
 
     ``observers``: the observer names whose estimates are recorded ('truth' included if the
     oracle runs). Raises ValueError on an invalid or repeated name.

@@ -1,4 +1,4 @@
-"""The observer interface (SPEC.md): a plain Python class, no ROS needed.
+"""The observer interface (README.md "Your own observer"): a plain Python class, no ROS needed.
 
     class MyObserver(Observer):
         def __init__(self, config: dict, dt: float): ...

@@ -1,4 +1,4 @@
-"""The generic observer node: hosts any class of the observer interface (SPEC.md).
+"""The generic observer node: hosts any class of the observer interface (quad_observers.base).
 
 Each step k it holds y_k (/quad/measurement) and the controller's u_{k-1} (/quad/control,
 matched by stamp; u_{-1} is hover), calls `observer.step(y_k, u_{k-1}, dt)` and publishes
