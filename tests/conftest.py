@@ -20,10 +20,10 @@ import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-# Spins until its parent (pytest) is gone; checks a few times a second.
+# Spins until its parent (pytest, pid in argv[1]) is gone; checks a few times a second.
 BUSY_LOOP = '''
-import os, time
-parent = os.getppid()
+import os, sys, time
+parent = int(sys.argv[1])
 while os.getppid() == parent:
     end = time.monotonic() + 0.2
     while time.monotonic() < end:
@@ -42,8 +42,8 @@ def pytest_configure(config):
     n = config.getoption('--load')
     if n < 0:
         raise pytest.UsageError('--load takes a number of processes >= 0')
-    config._busy_loops = [subprocess.Popen([sys.executable, '-c', BUSY_LOOP])
-                          for _ in range(n)]
+    config._busy_loops = [
+        subprocess.Popen([sys.executable, '-c', BUSY_LOOP, str(os.getpid())]) for _ in range(n)]
 
 
 def pytest_unconfigure(config):
