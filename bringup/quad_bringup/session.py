@@ -18,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from quad_msgs_py import topics as T
-from quad_msgs_py.qos import qos_for
+from quad_msgs_py.qos import LATEST_ONLY_QOS, qos_for
 
 from .domain import apply_to_this_process
 
@@ -56,7 +56,7 @@ class GraphSession:
         self.feedback: list[str] = []         # /quad/feedback as heard
         self._pending_signal = None           # (sim seconds, pid, signal, sent times)
         self._clients = {}
-        self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos_for(T.CLOCK))
+        self.node.create_subscription(Clock, T.CLOCK, self._on_clock, LATEST_ONLY_QOS)
         self.node.create_subscription(String, T.FEEDBACK, lambda m: self.feedback.append(m.data),
                                       qos_for(T.FEEDBACK))
 

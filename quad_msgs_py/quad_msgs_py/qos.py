@@ -37,6 +37,15 @@ SYNC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       durability=DurabilityPolicy.VOLATILE,
                       liveliness=LivelinessPolicy.AUTOMATIC)
 
+#: A reader that only wants the newest sample (a client watching a live run's /clock): best
+#: effort, depth 1, so a client starved of CPU reads the current sim time when it runs again
+#: instead of working through a backlog (measured under a busy core: a reader with STEP_QOS
+#: lagged the plant by 1-2.5 s of sim time). Matches the graph's reliable writers.
+LATEST_ONLY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.VOLATILE,
+                             liveliness=LivelinessPolicy.AUTOMATIC)
+
 _BY_TOPIC = {
     _t.CLOCK: STEP_QOS, _t.TRUTH: STEP_QOS, _t.MEASUREMENT: STEP_QOS, _t.WIND: STEP_QOS,
     _t.ROTOR_SPEEDS: STEP_QOS, _t.ROTOR_CMD: STEP_QOS, _t.CONTROL: STEP_QOS,
