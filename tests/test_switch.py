@@ -127,6 +127,7 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
     session = graph_session(graph['domain_id'])
     requested = []
     try:
+        session.parameter_client('controller')      # discovered well before the first ask
         for i, name in enumerate(order[1:]):
             t_before = session.wait_sim_time(FIRST_SWITCH_S + SWITCH_EVERY_S * i)
             result = session.set_parameter('controller', 'feedback', name)

@@ -102,10 +102,11 @@ class GraphSession:
         self._pending_signal = None
         return sent[0] if sent else None
 
-    def set_parameter(self, node_name: str, name: str, value: str, timeout_s: float = 10.0):
-        """SetParameters(name=value, a string) on /<node_name>; its SetParametersResult.
-        RemoteError when the node has no parameter service or does not answer."""
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    def parameter_client(self, node_name: str, timeout_s: float = 10.0):
+        """The SetParameters client of /<node_name>, created and discovered once. A client
+        that asks right after discovering the service can lose the first answer (the
+        server's reply writer may not have matched it yet); a caller that will ask later
+        calls this early, so discovery has settled by then. RemoteError if no service."""
         from rcl_interfaces.srv import SetParameters
         client = self._clients.get(node_name)
         if client is None:
@@ -113,6 +114,14 @@ class GraphSession:
             if not client.wait_for_service(timeout_sec=timeout_s):
                 raise RemoteError(f'the {node_name} does not answer (no parameter service)')
             self._clients[node_name] = client
+        return client
+
+    def set_parameter(self, node_name: str, name: str, value: str, timeout_s: float = 10.0):
+        """SetParameters(name=value, a string) on /<node_name>; its SetParametersResult.
+        RemoteError when the node has no parameter service or does not answer."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+        client = self.parameter_client(node_name, timeout_s)
         future = client.call_async(SetParameters.Request(parameters=[Parameter(
             name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                             string_value=value))]))

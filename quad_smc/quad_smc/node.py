@@ -75,7 +75,8 @@ class ControllerNode(QuadNode):
         self.create_timer(0.05, self.on_watchdog)
         self.clock_step = None                  # realtime: the plant's latest step heard
         self.max_lag_steps = 0
-        if config['run']['mode'] == 'realtime':
+        self.realtime = config['run']['mode'] == 'realtime'
+        if self.realtime:
             self.subscription(T.CLOCK, self.on_clock, raw=True)
         self.start_handshake()
         self.pub_feedback.publish(String(data=self.feedback))
@@ -203,7 +204,7 @@ class ControllerNode(QuadNode):
                 for n in self.observer_names) else None)
             if k % int(round(self.rate_hz)) == 0:
                 values = {'step': k, 'U1': float(out.U[0])}
-                if self.clock_step is not None:
+                if self.realtime:          # (0 until the first /clock is heard)
                     values.update(lag_steps=self.lag_steps(k), max_lag_steps=self.max_lag_steps)
                 self.health(stamp, values)
 
