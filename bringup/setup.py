@@ -11,8 +11,9 @@ VERSION = re.search(r'<version>([^<]+)</version>',
 setup(
     name=PACKAGE,
     version=VERSION,
-    packages=[PACKAGE],
-    package_data={PACKAGE: ['config/*.yaml', 'data/*']},  # configs, shipped weights
+    packages=[PACKAGE] + [f'{PACKAGE}.{sub}' for sub in
+                              ('cli', 'config', 'engine', 'evaluate', 'launch', 'record')],
+    package_data={PACKAGE: ['data/*'], f'{PACKAGE}.config': ['*.yaml']},  # configs, shipped weights
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -23,5 +24,5 @@ setup(
     maintainer_email='quadsitl@example.org',
     description='Launcher, recorder, scoring, run configurations and the quad command.',
     license='Apache-2.0',
-    entry_points={'console_scripts': ['quad = quad_bringup.cli:main', 'recorder_node = quad_bringup.recorder_node:main']},
+    entry_points={'console_scripts': ['quad = quad_bringup.cli:main', 'recorder_node = quad_bringup.record.recorder_node:main']},
 )

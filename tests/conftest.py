@@ -67,7 +67,7 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture(scope='session')
 def test_domain():
-    from quad_bringup.domain import DomainLease
+    from quad_bringup.launch.domain import DomainLease
     lease = DomainLease.acquire()
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     yield lease.domain_id

@@ -106,7 +106,7 @@ def tilt_of(m) -> float:
 def start_flight(out: Path, *args, env: dict | None = None, need_topics: bool = True):
     """`quad fly` in the background; returns (process, graph.json) once the graph is live
     (need_topics=False: as soon as the launcher has spawned the nodes, before step 0)."""
-    from quad_bringup.session import wait_live_graph
+    from quad_bringup.launch.session import wait_live_graph
     env = dict(env or os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
                              '--out', str(out), *args], env=env, stdout=subprocess.PIPE,
@@ -119,8 +119,8 @@ def start_flight(out: Path, *args, env: dict | None = None, need_topics: bool = 
 
 
 def graph_session(domain_id: int):
-    """A client session in the run's domain (quad_bringup.session.GraphSession)."""
-    from quad_bringup.session import GraphSession
+    """A client session in the run's domain (quad_bringup.launch.session.GraphSession)."""
+    from quad_bringup.launch.session import GraphSession
     return GraphSession(domain_id, 'test', 'test_session')
 
 

@@ -1,0 +1,176 @@
+"""`quad sweep`: many flights (cases x seeds x feedback observer) on Dask, one summary.
+
+Each flight is one Dask task: the node graph (`--engine graph`: the launcher, with its own
+ROS_DOMAIN_ID leased per host) or the in-process engine (`--engine inprocess`: the same
+core classes in the graph's order, every value through the graph's message conversions,
+the same bag format). By default a LocalCluster on this machine (scheduler and workers on
+127.0.0.1, one single-threaded worker process per core); `--scheduler ADDRESS` uses an
+existing cluster. Workers fly into a private temporary folder and return the run folder's
+files, which the client writes to `OUT/<case>-<seed>-<feedback>/`; with `--shared-out` the
+workers write there directly (OUT must then be a path every worker sees).
+"""
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ..config import ConfigError, resolve, to_parameter_file
+
+
+def run_folder_name(case: str, seed: int, feedback: str) -> str:
+    return f'{case}-{seed}-{feedback}'
+
+
+def fly_run(cfg: dict, out_dir, engine: str) -> dict:
+    """One flight into a run folder (the layout of `quad fly`); returns its score."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()):
+        raise FileExistsError(f'{out_dir} exists already: choose a new --out')
+    if engine == 'graph':
+        # Its own process: the launcher's signal handling and its children's parent-death
+        # signal need a main thread (a Dask task runs in a worker thread).
+        out_dir.mkdir(parents=True, exist_ok=True)
+        config_file = out_dir / 'sweep-config.yaml'
+        config_file.write_text(to_parameter_file(cfg))
+        proc = subprocess.run([sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet',
+                               '--config', str(config_file), '--out', str(out_dir)],
+                              capture_output=True, text=True)
+        config_file.unlink()
+        if proc.returncode not in (0, 3, 4) or not (out_dir / 'score.json').exists():
+            raise RuntimeError(f'flight exited {proc.returncode}: {proc.stderr[-2000:]}')
+    elif engine == 'inprocess':
+        from ..engine.inprocess import fly
+        from ..runinfo import run_metadata
+        from .score import write_run_scores
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / 'config.json').write_text(json.dumps(cfg, indent=1, sort_keys=True))
+        (out_dir / 'config.yaml').write_text(to_parameter_file(cfg))
+        (out_dir / 'run_metadata.json').write_text(
+            json.dumps(run_metadata(cfg), indent=1, sort_keys=True))
+        fly(copy.deepcopy(cfg), out_dir / 'flight')
+        write_run_scores(out_dir, out_dir / 'flight')
+    else:
+        raise ConfigError(f'--engine must be graph or inprocess, got {engine!r}')
+    return json.loads((out_dir / 'score.json').read_text())
+
+
+def sweep_task(job: dict) -> dict:
+    """Runs on a worker: one flight; returns its score and (unless shared) its files."""
+    cfg = job['config']
+    start = time.perf_counter()
+    if job.get('shared_dir'):
+        target = Path(job['shared_dir']) / job['name']
+        score = fly_run(cfg, target, job['engine'])
+        files = None
+    else:
+        with tempfile.TemporaryDirectory(prefix='quad-sweep-') as tmp:
+            target = Path(tmp) / job['name']
+            score = fly_run(cfg, target, job['engine'])
+            files = {str(p.relative_to(target)): p.read_bytes()
+                     for p in sorted(target.rglob('*')) if p.is_file()}
+    return {'name': job['name'], 'score': score, 'files': files,
+            'wall_s': time.perf_counter() - start, 'sim_s': score['steps'] / cfg['run']['rate_hz']}
+
+
+def _seeds(text: str) -> list[int]:
+    seeds = []
+    try:
+        for part in str(text).split(','):
+            if '-' in part:
+                a, b = part.split('-', 1)
+                seeds.extend(range(int(a), int(b) + 1))
+            elif part.strip():
+                seeds.append(int(part))
+    except ValueError:
+        raise ConfigError(f'--seeds expects e.g. 1-20 or 1,3,5, got {text!r}') from None
+    if not seeds:
+        raise ConfigError(f'--seeds: no seeds in {text!r}')
+    return seeds
+
+
+def make_jobs(args, base_sets) -> list[dict]:
+    jobs = []
+    cases = [c.strip() for c in args.cases.split(',') if c.strip()]
+    feedbacks = [f.strip() for f in args.feedback.split(',') if f.strip()]
+    for case in cases:
+        for seed in _seeds(args.seeds):
+            for feedback in feedbacks:
+                sets = list(base_sets) + [f'controller.feedback={feedback}']
+                if feedback == 'truth':
+                    sets.append('run.truth_oracle=true')
+                cfg = resolve(args.config, sets, case=case, seed=seed,
+                              duration_s=args.duration)
+                jobs.append({'name': run_folder_name(case, seed, feedback), 'config': cfg,
+                             'engine': args.engine,
+                             'shared_dir': str(Path(args.out).resolve()) if args.shared_out
+                             else None})
+    return jobs
+
+
+def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
+              show_progress: bool = True) -> dict:
+    from distributed import Client, LocalCluster, as_completed
+    out.mkdir(parents=True, exist_ok=True)
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address=None,
+                               worker_dashboard_address=None)
+        client = Client(cluster)
+    results, failures = [], []
+    started = time.perf_counter()
+    try:
+        futures = client.map(sweep_task, jobs, pure=False, key=[f'flight-{j["name"]}'
+                                                                 for j in jobs])
+        names = {f.key: j['name'] for f, j in zip(futures, jobs)}
+        for i, future in enumerate(as_completed(futures), start=1):
+            try:
+                result = future.result()
+            except Exception as exc:  # noqa: BLE001 - one failed flight does not stop a sweep
+                failures.append({'name': names[future.key], 'error': f'{type(exc).__name__}: {exc}'})
+            else:
+                if result['files'] is not None:
+                    target = out / result['name']
+                    if target.exists():
+                        shutil.rmtree(target)
+                    for rel, data in result['files'].items():
+                        path = target / rel
+                        path.parent.mkdir(parents=True, exist_ok=True)
+                        path.write_bytes(data)
+                result.pop('files')
+                results.append(result)
+            if show_progress:
+                print(f'\rquad sweep: {i}/{len(jobs)} flights, {len(failures)} failed, '
+                      f'{time.perf_counter() - started:.0f} s', end='', file=sys.stderr,
+                      flush=True)
+        if show_progress:
+            print(file=sys.stderr)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    wall = time.perf_counter() - started
+    return {'results': sorted(results, key=lambda r: r['name']), 'failures': failures,
+            'wall_s': wall, 'sim_s': sum(r['sim_s'] for r in results)}
+
+
+def write_summary(out: Path, sweep: dict) -> dict:
+    from .summary import format_summary_table, summarise
+    scores = [dict(r['score'], bag=r['name']) for r in sweep['results']]
+    summary = summarise(scores)
+    summary['runs'] = {r['name']: r['score']['outcome'] for r in sweep['results']}
+    summary['failures'] = sweep['failures']
+    summary['throughput'] = {'sim_s': sweep['sim_s'], 'wall_s': sweep['wall_s'],
+                             'sim_s_per_wall_s': sweep['sim_s'] / sweep['wall_s']
+                             if sweep['wall_s'] else None}
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1, sort_keys=True) + '\n')
+    (out / 'table.md').write_text(format_summary_table(summary))
+    return summary
