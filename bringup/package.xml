@@ -13,6 +13,7 @@
   <exec_depend>quad_smc</exec_depend>
   <exec_depend>quad_observers</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -12,7 +12,8 @@ setup(
     name=PACKAGE,
     version=VERSION,
     packages=[PACKAGE] + [f'{PACKAGE}.{sub}' for sub in
-                              ('cli', 'config', 'engine', 'evaluate', 'launch', 'record')],
+                              ('cli', 'config', 'engine', 'evaluate', 'launch', 'record',
+                               'record.bag')],
     package_data={PACKAGE: ['data/*'], f'{PACKAGE}.config': ['*.yaml']},  # configs, shipped weights
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),

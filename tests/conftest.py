@@ -4,10 +4,10 @@
   processes through the launcher, which leases its own domain id; the `test_domain`
   fixture covers rclpy used directly inside the test process.
 - `graph`: tests that start node processes (the launcher, `quad fly`, `quad replay`, a
-  graph sweep). A module of them sets `pytestmark = pytest.mark.graph`; a test of a mixed
-  module carries the mark itself; a fixture that flies the graph is decorated with
-  `graphutil.flies_the_graph`, and every test using it is marked here. `-m "not graph"` is
-  the fast inner loop.
+  graph sweep); they live in tests/graph/, and only they. A module of them sets
+  `pytestmark = pytest.mark.graph` or marks each test; a fixture that flies the graph is
+  decorated with `graphutil.flies_the_graph`, and every test using it is marked here.
+  `-m "not graph"` is the fast inner loop.
 - `--load N`: N busy-loop processes beside the whole run, so a test can be seen to pass on a
   busier or slower machine than this one. They stop at the end of the run whatever happens
   (and by themselves if pytest dies: each exits once its parent is gone).

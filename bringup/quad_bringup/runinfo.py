@@ -27,3 +27,10 @@ def run_metadata(cfg: dict) -> dict:
     return {'config': cfg, 'case': cfg['run']['case'], 'seed': cfg['run']['seed'],
             'observers': active_observers(cfg), 'config_sha256': config_hash(cfg),
             'software_version': software_version(), 'weights': weights}
+
+
+def quad_run_record(metadata: dict) -> dict:
+    """The bag's `quad_run` metadata record for run_metadata(cfg): what the recorder and the
+    in-process engine write and what scoring in memory reads as if from a bag."""
+    import json
+    return {'config': json.dumps(metadata, sort_keys=True)}

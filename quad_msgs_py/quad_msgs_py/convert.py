@@ -1,6 +1,6 @@
 """Conversions between the paper's vectors and the ROS 2 messages of the graph.
 
-Conventions (README.md "Topics"): world frame ``odom`` ENU, body frame ``base_link`` FLU, ZYX Euler angles
+Conventions (docs/protocol.md "Topics"): world frame ``odom`` ENU, body frame ``base_link`` FLU, ZYX Euler angles
 with R = Rz(psi) Ry(theta) Rx(phi) mapping body to world.
 
 - x12 (paper eq. 2) = [x, xdot, y, ydot, z, zdot, phi, phidot, theta, thetadot, psi, psidot]:

@@ -1,4 +1,4 @@
-"""Who publishes and subscribes what: the node graph (README.md "The graph") as data.
+"""Who publishes and subscribes what: the node graph (docs/protocol.md "The graph") as data.
 
 Every node derives from this plan how many peers each of its publishers must match before
 it announces itself ready on /quad/sync/ready, and the plant starts step 0 only when every

@@ -1,7 +1,7 @@
 """Matching messages of several sources by their step stamp.
 
 DDS does not order messages across topics, so every node buffers what it receives per
-(source, stamp) and acts when everything a step needs is there (README.md "One step k": match by stamp;
+(source, stamp) and acts when everything a step needs is there (docs/protocol.md "One step k": match by stamp;
 the first message of a stamp wins, a duplicate is reported).
 """
 from __future__ import annotations

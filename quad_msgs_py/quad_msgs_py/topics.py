@@ -1,6 +1,6 @@
 """Topic names, frames, observer names and message types of the quadsitl graph.
 
-The one source of truth for the topic table (README.md "Topics"): every node, the recorder, the scorer
+The one source of truth for the topic table (docs/protocol.md "Topics"): every node, the recorder, the scorer
 and the tools take names and types from here, never from string literals of their own.
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ import functools
 import importlib
 import re
 
-# --- fixed topics (README.md "Topics") -------------------------------------------------
+# --- fixed topics (docs/protocol.md "Topics") -------------------------------------------------
 CLOCK = '/clock'
 TRUTH = '/quad/truth'
 MEASUREMENT = '/quad/measurement'
@@ -100,7 +100,7 @@ MESSAGE_TYPES = {
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
-# README.md "Topics" table order; estimates go between the controller's topics and /quad/feedback.
+# docs/protocol.md "Topics" table order; estimates go between the controller's topics and /quad/feedback.
 _BEFORE_ESTIMATES = (CLOCK, TRUTH, MEASUREMENT, WIND, ROTOR_SPEEDS, ROTOR_CMD, CONTROL,
                      REFERENCE)
 _AFTER_ESTIMATES = (FEEDBACK, DIAGNOSTICS)
@@ -117,7 +117,7 @@ def type_of(topic: str) -> str:
         return t
     if observer_from_topic(topic) is not None:
         return ESTIMATE_TYPE
-    raise ValueError(f'unknown topic {topic!r}: not in the topic table (README.md "Topics")')
+    raise ValueError(f'unknown topic {topic!r}: not in the topic table (docs/protocol.md "Topics")')
 
 
 @functools.lru_cache(maxsize=None)

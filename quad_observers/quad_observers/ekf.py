@@ -13,7 +13,7 @@ nominal vehicle parameters on the rate rows, gyroscopic Omega of the commanded r
 `process_noise_pos` on the position/angle rows, `process_noise_accel` on the rate rows
 (unknown accelerations: gusts, actuator lag and delay, parameter mismatch), both spectral
 densities q (per-step variance q dt, so the tuning does not depend on the rate); defaults
-and how they were picked: the `ekf` section of default.yaml.
+and how they were picked: the `ekf` section of quad_observers/config/defaults.yaml.
 
 Measurement model (quad_plant.noise / plant.py):
     y_k = C x_k + n_k + v_k,        v_k ~ N(0, extra_measurement_variance I)
@@ -56,6 +56,7 @@ import math
 
 import numpy as np
 
+from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, STATE_SIZE, accelerations
 from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.noise import hold_steps_for
@@ -264,8 +265,7 @@ class ExtendedKalmanFilter(Observer):
     def _update(self, y) -> float:
         """Incorporate y_k; returns the normalised innovation squared e^T S^-1 e."""
         innovation = y - self.H @ self.x
-        innovation[PSI_CHANNEL] = math.atan2(math.sin(innovation[PSI_CHANNEL]),
-                                             math.cos(innovation[PSI_CHANNEL]))
+        innovation[PSI_CHANNEL] = wrap_angle_error(innovation[PSI_CHANNEL])
         PHt = self.P @ self.H.T
         S = self.H @ PHt + self.R
         solved = np.linalg.solve(S, np.column_stack([PHt.T, innovation]))

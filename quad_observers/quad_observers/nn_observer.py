@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, RATE_INDICES, accelerations
 from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.params import random_stream, vehicle_params
@@ -83,9 +84,9 @@ def structure_matrices(poles):
 
 
 def output_error(y, x_hat) -> np.ndarray:
-    """e_y = y - C x_hat, psi wrapped to (-pi, pi]."""
+    """e_y = y - C x_hat, psi wrapped to [-pi, pi] (atan2)."""
     e = y - x_hat[list(MEASURED_INDICES)]
-    e[5] = math.atan2(math.sin(e[5]), math.cos(e[5]))
+    e[5] = wrap_angle_error(e[5])
     return e
 
 

@@ -1,7 +1,10 @@
-"""Observer names -> classes. Users add their own with `MODULE:CLASS` (see README)."""
+"""Observer names -> classes (users add their own with `MODULE:CLASS`, see README.md "Your own observer"), and the
+built-in observers' default configuration (`default_config`)."""
 from __future__ import annotations
 
 import importlib
+
+from quad_plant.params import package_defaults
 
 from .base import Observer
 
@@ -47,4 +50,12 @@ def observer_config(config: dict, name: str) -> dict:
     return own
 
 
-__all__ = ['BUILTIN', 'Observer', 'load_class', 'observer_config']
+def default_config() -> dict:
+    """The built-in observers' defaults, one section each: `smo`, `mlnn`, `shlnn`, `ekf`
+    (quad_observers/config/defaults.yaml). quad_bringup.config assembles the run
+    configuration from these and the other cores' defaults; an observer also gets the
+    `vehicle`, `run` and `plant.noise` keys `observer_config` adds."""
+    return package_defaults('quad_observers')
+
+
+__all__ = ['BUILTIN', 'Observer', 'default_config', 'load_class', 'observer_config']

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import accelerations
 from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.params import vehicle_params
@@ -47,7 +48,7 @@ class SlidingModeObserver(Observer):
         for i in range(6):
             e = float(y[i]) - x[2 * i]
             if i == 5:                               # psi: wrap the output error
-                e = math.atan2(math.sin(e), math.cos(e))
+                e = wrap_angle_error(e)
             v = e / self.eps[i]
             s = 1.0 if v >= 1.0 else (-1.0 if v <= -1.0 else v)
             new[2 * i] = x[2 * i] + dt * (x[2 * i + 1] + self.l1[i] * e

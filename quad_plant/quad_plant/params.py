@@ -1,8 +1,10 @@
-"""Vehicle parameters (Table 1, Table 2) and the per-source random streams."""
+"""Vehicle parameters (Table 1, Table 2), the per-source random streams, and the plant's
+default configuration (`default_config`)."""
 from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
+from importlib import resources
 
 import numpy as np
 
@@ -70,3 +72,19 @@ def random_stream(seed: int, source: str) -> np.random.Generator:
     """
     key = zlib.crc32(source.encode('utf-8'))
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(key,)))
+
+
+def package_defaults(package: str) -> dict:
+    """{section: params} of `package`'s default configuration, its package data file
+    `config/defaults.yaml` (ROS 2 parameter-file format), read anew on every call."""
+    import yaml
+    text = (resources.files(package) / 'config' / 'defaults.yaml').read_text()
+    return {str(section): body['ros__parameters'] for section, body in yaml.safe_load(text).items()}
+
+
+def default_config() -> dict:
+    """The plant's defaults, sections `vehicle` (Tables 1-2, shared by every node) and
+    `plant` (quad_plant/config/defaults.yaml). quad_bringup.config assembles the run
+    configuration from these and the other cores' defaults; a plant also needs the `run`
+    keys `case`, `seed` and `rate_hz`."""
+    return package_defaults('quad_plant')

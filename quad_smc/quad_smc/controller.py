@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_plant.angles import wrap_angle_error
 from quad_plant.mixing import gyro_speed, mix, unmix
-from quad_plant.params import VehicleParams, vehicle_params
+from quad_plant.params import VehicleParams, package_defaults, vehicle_params
 
 from .reference import Reference
 
@@ -38,14 +39,17 @@ def controller_model(config: dict) -> VehicleParams:
     return vehicle_params(config['vehicle'], case)
 
 
+def default_config() -> dict:
+    """The controller's defaults, section `controller` (Table 3 gains, the reference of
+    Section IV; quad_smc/config/defaults.yaml). quad_bringup.config assembles the run
+    configuration from these and the other cores' defaults."""
+    return package_defaults('quad_smc')
+
+
 def sat(s: float, p: float) -> float:
     """Boundary-layer saturation of eq. (34)."""
     v = s / p
     return 1.0 if v >= 1.0 else (-1.0 if v <= -1.0 else v)
-
-
-def wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 @dataclass
@@ -158,7 +162,7 @@ class SlidingModeController:
         def attitude(i, angle_d, rate_d, accel_d, angle, rate, wrap_error=False):
             e = angle_d - angle
             if wrap_error:
-                e = wrap(e)
+                e = wrap_angle_error(e)
             ed = rate_d - rate
             s = surface(i, e, ed)
             return accel_d + kd[i] * ed + ks[i] * sat(s, pb[i]) + kp[i] * e

@@ -2,27 +2,17 @@
 
 Publishes /quad/control (U1..U4 = mix of the clipped rotor speeds), /quad/rotor_cmd and
 /quad/reference, all stamped t_k; /quad/feedback (transient local) names the observer in use.
-Core: quad_smc.controller.SlidingModeController.
+Core: quad_smc.controller.SlidingModeController. Which observer feeds it, `quad switch`
+(the ROS parameter `feedback`) and the fallback (docs/protocol.md "Switching", "Fallback"):
+quad_smc.selector.FeedbackSelector; this node hands it every observer's estimates (raw: only
+the ones it uses are deserialized; observers started later from the launcher's `add` on)
+and publishes its decisions.
 
-It hears every observer's estimates (raw: only the feedback observer's are deserialized), so
-the feedback can change while it flies; observers started later are heard from the
-launcher's `add` on (quad_msgs_py.membership).
-- `quad switch NAME` sets the ROS parameter `feedback`; the request is validated (a known
-  observer that is publishing) and takes effect at the next step boundary, integrators
-  untouched; a `switch` event and /quad/feedback record it.
-- Fallback: when the feedback observer publishes a non-finite estimate, or has not
-  delivered step k `controller.fallback_timeout_s` (wall) after another observer did, the
-  controller switches to the first observer of `controller.fallback_order` (then any other)
-  that has step k: a `fallback` event with the reason, /quad/feedback.
-- Realtime: the plant steps on the wall clock and the controller runs behind it (the
-  pipeline plant -> observers -> controller takes time, more on a busy machine). The
-  controller hears /clock and reports, in its 1 Hz health, `lag_steps` (the plant's latest
-  step minus the step it just computed) and `max_lag_steps` over the flight; a `switch`
-  event names the step awaited when the request arrived and that lag.
+Realtime: the plant steps on the wall clock and the controller runs behind it. It hears
+/clock and reports, in its 1 Hz health, `lag_steps` (the plant's latest step minus the step
+it just computed) and `max_lag_steps` over the flight; a `switch` event names that lag.
 """
 from __future__ import annotations
-
-import time
 
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
@@ -32,11 +22,11 @@ from std_msgs.msg import String
 from quad_msgs_py import convert as C
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
-from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import rotor_thrusts
 
 from .controller import SlidingModeController, controller_model
+from .selector import Event, FeedbackSelector
 
 
 def _estimate_state(data: bytes):
@@ -53,24 +43,17 @@ class ControllerNode(QuadNode):
         super().__init__('controller', config)
         ctrl = config['controller']
         self.core = SlidingModeController(ctrl, controller_model(config), 1.0 / self.rate_hz)
-        self.feedback = ctrl['feedback']
-        self.fallback_order = [n for n in ctrl['fallback_order'] if n in self.observer_names]
-        self.fallback_timeout_s = float(ctrl['fallback_timeout_s'])
+        self.selector = FeedbackSelector(ctrl['feedback'], self.observer_names,
+                                         ctrl['fallback_order'], ctrl['fallback_timeout_s'],
+                                         stamp_of=lambda k: C.stamp_ns(k, self.rate_hz))
         self.pub_control = self.publisher(T.CONTROL)
         self.pub_rotor_cmd = self.publisher(T.ROTOR_CMD)
         self.pub_reference = self.publisher(T.REFERENCE)
         self.pub_feedback = self.publisher(T.FEEDBACK)
-        self.estimates = StampMatcher(capacity=256)      # serialized estimates by stamp
-        self.latest_step = {}
-        self.latest_wall = {}               # wall time of each observer's latest estimate
-        for name in list(self.observer_names):
-            self.hear_observer(name)
+        for name in self.observer_names:
+            self.subscribe_estimates(name)
         self.listen_sync(on_membership=self.on_membership, on_joined=self.on_joined)
-        self.next_step = 0
-        self.feedback_since = 0              # the step the current feedback took over
-        self.requested = None
-        self.waiting_since = None        # wall time another observer delivered next_step
-        self.declare_parameter('feedback', self.feedback)
+        self.declare_parameter('feedback', self.selector.feedback)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(0.05, self.on_watchdog)
         self.clock_step = None                  # realtime: the plant's latest step heard
@@ -79,7 +62,7 @@ class ControllerNode(QuadNode):
         if self.realtime:
             self.subscription(T.CLOCK, self.on_clock, raw=True)
         self.start_handshake()
-        self.pub_feedback.publish(String(data=self.feedback))
+        self.pub_feedback.publish(String(data=self.selector.feedback))
 
     # -- inputs ------------------------------------------------------------------------------
     def on_clock(self, data: bytes):
@@ -92,25 +75,17 @@ class ControllerNode(QuadNode):
         """How many steps the plant's clock is ahead of step k (0 in lockstep)."""
         return 0 if self.clock_step is None else max(0, self.clock_step - k)
 
-    def hear_observer(self, name: str):
-        if name not in self.latest_step:
-            self.latest_step[name] = -1
-            if name not in self.observer_names:
-                self.observer_names.append(name)
-            self.subscription(T.estimate_topic(name),
-                              lambda data, n=name: self.on_estimate(n, data), raw=True)
+    def subscribe_estimates(self, name: str):
+        self.subscription(T.estimate_topic(name), lambda data, n=name: self.on_estimate(n, data),
+                          raw=True)
 
     def on_membership(self, change: dict):
-        if change['action'] == M.ADD:
-            self.hear_observer(change['name'])
+        if change['action'] == M.ADD and self.selector.add(change['name']):
+            self.subscribe_estimates(change['name'])
 
     def on_joined(self, change: dict):
-        name = change['name']
-        if change['action'] == M.LEFT and name in self.observer_names:
-            self.observer_names.remove(name)          # no longer a fallback candidate
-            self.estimates.remove_key(name)
-            if name == self.feedback:
-                self.fall_back(f'{name} left the graph')
+        if change['action'] == M.LEFT:
+            self.follow(self.selector.leave(change['name'], self.decode_estimate))
 
     def on_estimate(self, name: str, data: bytes):
         try:
@@ -118,122 +93,60 @@ class ControllerNode(QuadNode):
         except C.MessageError as exc:
             self.event('bad_input', f'estimate of {name}: {exc}; skipped')
             return
-        k = self.step_of(stamp)
-        if k < self.next_step:
-            # a second estimate for a step computed with it (an older step of an observer
-            # switched to later was simply not needed)
-            if name == self.feedback and k >= self.feedback_since:
-                self.event('duplicate', f'estimate of {name} for step {k} after step '
-                           f'{self.next_step - 1} was computed; ignored', stamp)
-            return
-        if name not in self.observer_names:
-            return                                  # left the graph
-        if k >= self.next_step + self.estimates.capacity:
-            self.event('bad_input', f'estimate of {name} for step {k}, {k - self.next_step} '
-                       f'steps ahead of the controller; ignored')
-            return
-        self.latest_step[name] = max(self.latest_step[name], k)
-        self.latest_wall[name] = time.monotonic()
-        if self.put_first(self.estimates, name, stamp, data, f'estimate of {name}'):
-            if k == self.next_step and self.waiting_since is None:
-                self.waiting_since = time.monotonic()
-            self.try_compute()
+        verdict = self.selector.offer(name, self.step_of(stamp), stamp, data)
+        if isinstance(verdict, Event):
+            self.report(verdict)
+        elif verdict:
+            self.run()
 
-    def estimate(self, name: str, stamp: int):
-        """The decoded estimate of `name` for `stamp`; None if absent or bad (a bad one is
-        reported and dropped; the caller falls back if it was the feedback's)."""
-        data = self.estimates.get(name, stamp)
-        if data is None:
-            return None
-        x_hat = self.decode(_estimate_state, data, stamp, f'estimate of {name}')
-        if x_hat is None:
-            self.estimates.pop(name, stamp)
-        return x_hat
+    def decode_estimate(self, name: str, stamp: int, data: bytes):
+        """The selector's decode: None (after a `bad_input` event) if unusable."""
+        return self.decode(_estimate_state, data, stamp, f'estimate of {name}')
 
     def on_set_parameters(self, params):
         for param in params:
-            if param.name != 'feedback':
-                continue
-            name = param.value
-            if not isinstance(name, str) or name not in self.observer_names:
-                return SetParametersResult(
-                    successful=False, reason=f'unknown observer {name!r}: the observers of '
-                                             f'this run are {self.observer_names}')
-            # Publishing: an estimate arrived within the last fallback_timeout_s (wall), the
-            # time after which a silent feedback observer is given up anyway.
-            silent_s = time.monotonic() - self.latest_wall.get(name, float('-inf'))
-            if silent_s > self.fallback_timeout_s:
-                heard = (f'its latest estimate, for step {self.latest_step[name]}, came '
-                         f'{silent_s:.1f} s ago' if self.latest_step[name] >= 0
-                         else 'no estimate from it yet')
-                return SetParametersResult(
-                    successful=False, reason=f'{name} is not publishing ({heard}; the '
-                                             f'controller is at step {self.next_step})')
-            self.requested = (name, self.next_step, self.lag_steps(self.next_step))
+            if param.name == 'feedback':
+                refusal = self.selector.request(param.value,
+                                                self.lag_steps(self.selector.next_step))
+                if refusal is not None:
+                    return SetParametersResult(successful=False, reason=refusal)
         return SetParametersResult(successful=True)
 
-    # -- stepping ----------------------------------------------------------------------------
-    def try_compute(self):
-        while True:
-            k = self.next_step
-            stamp = C.stamp_ns(k, self.rate_hz)
-            if self.requested is not None and self.requested[0] != self.feedback:
-                name, awaited, lag = self.requested
-                lagging = f', {lag} steps behind the plant\'s clock' if lag else ''
-                self.change_feedback(name, 'switch',
-                                     f'requested while step {awaited} was awaited{lagging}')
-            self.requested = None
-            if not self.estimates.has(self.feedback, stamp):
-                return
-            x_hat = self.estimate(self.feedback, stamp)
-            if x_hat is None:
-                self.fall_back(f'{self.feedback} published a bad estimate for step {k}')
-                return
+    def on_watchdog(self):
+        self.follow(self.selector.check(self.decode_estimate))
+
+    # -- decisions ---------------------------------------------------------------------------
+    def report(self, event: Event):
+        if event.feedback is not None:
+            self.pub_feedback.publish(String(data=event.feedback))
+        self.event(event.kind, event.detail, event.stamp)
+
+    def follow(self, event: Event | None):
+        """A fallback (or none): report it and compute on."""
+        if event is not None:
+            self.report(event)
+            self.run()
+
+    def run(self):
+        """Every step the selector can decide now."""
+        while (decision := self.selector.decide(self.decode_estimate)) is not None:
+            if isinstance(decision, Event):
+                self.report(decision)
+                continue
+            k, stamp = decision.step, decision.stamp
             self._last_stamp_ns = stamp
-            out = self.core.step(k / self.rate_hz, x_hat)
+            out = self.core.step(k / self.rate_hz, decision.estimate)
             self.pub_rotor_cmd.publish(C.rotors_to_joint_state(
                 out.rotor_cmd, rotor_thrusts(out.rotor_cmd, self.core.model), stamp))
             self.pub_control.publish(C.control_to_wrench(out.U, stamp))
             self.pub_reference.publish(C.state_to_odometry(out.reference, stamp))
-            self.next_step = k + 1
             if self.clock_step is not None:
                 self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))
-            self.estimates.discard_before(C.stamp_ns(k + 1, self.rate_hz))
-            self.waiting_since = (time.monotonic() if any(
-                self.estimates.has(n, C.stamp_ns(k + 1, self.rate_hz))
-                for n in self.observer_names) else None)
             if k % int(round(self.rate_hz)) == 0:
                 values = {'step': k, 'U1': float(out.U[0])}
                 if self.realtime:          # (0 until the first /clock is heard)
                     values.update(lag_steps=self.lag_steps(k), max_lag_steps=self.max_lag_steps)
                 self.health(stamp, values)
-
-    def change_feedback(self, name: str, kind: str, why: str):
-        old, self.feedback = self.feedback, name
-        self.feedback_since = self.next_step
-        self.pub_feedback.publish(String(data=name))
-        self.event(kind, f'{old} -> {name} at step {self.next_step}: {why}',
-                   C.stamp_ns(self.next_step, self.rate_hz))
-
-    def fall_back(self, why: str):
-        """Switch to the first observer (fallback order first) that has the current step."""
-        stamp = C.stamp_ns(self.next_step, self.rate_hz)
-        others = [n for n in self.fallback_order + self.observer_names
-                  if n != self.feedback and n in self.observer_names]
-        for name in dict.fromkeys(others):
-            if self.estimate(name, stamp) is not None:
-                self.change_feedback(name, 'fallback', why)
-                self.try_compute()
-                return
-        # Nobody has this step yet: the next estimate that arrives is checked again.
-
-    def on_watchdog(self):
-        if self.waiting_since is None:
-            return
-        if time.monotonic() - self.waiting_since > self.fallback_timeout_s:
-            self.waiting_since = time.monotonic()
-            self.fall_back(f'{self.feedback} delivered no estimate for step {self.next_step} '
-                           f'within {self.fallback_timeout_s} s of another observer')
 
 
 def main(argv=None):

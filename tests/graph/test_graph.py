@@ -49,7 +49,7 @@ def test_measurement_row_checks_the_noise_model(flights):
     """Each cell is the mean of 1000 held squared N(0, 0.01) draws (100 s / 0.1 s holds):
     relative standard error sqrt(2/1000) = 4.5 %. Band: 5 standard errors (a correct
     generator fails a cell with probability ~6e-7). Seed 1 gives phi = 0.01181 (+18 %,
-    4.05 standard errors), outside the issue's literal +-15 %; see the README."""
+    4.05 standard errors), outside the issue's literal +-15 %; see docs/results.md "The default flight and the SMO-only graph"."""
     row = flights['smo']['score']['mse']['measurement']
     se = 0.01 * (2.0 / 1000) ** 0.5
     for state in ('x', 'y', 'z', 'phi', 'theta', 'psi'):

@@ -1,15 +1,11 @@
 """Launcher behaviour on real node processes: signals, realtime mode, the paper's literal
-actuator delay, bad input; plus the workspace building with a stock colcon."""
+actuator delay, bad input, `quad bench`. (A bad configuration, refused before any process
+starts: tests/quad_bringup/test_config.py; the colcon build: tests/integration/test_packages.py.)"""
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -17,8 +13,6 @@ from graphutil import (HANG_WATCHDOG_S, PACER, fixture_env, fly, graph_session, 
                        quad, read_bag_rosbags, start_flight)
 
 from quad_msgs_py import topics as T
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.graph
@@ -99,45 +93,6 @@ def test_paper_literal_delay_ends_with_a_clear_outcome(tmp_path):
     assert len(diverged) == 1 and 'tilt' in diverged[0]['detail'], score['events']
     assert diverged[0]['t'] < 20.0
     assert leftover_pids(run['out']) == []
-
-
-def test_bad_configuration_is_a_clear_error(tmp_path):
-    proc = quad('fly', '--set', 'plant.actuator.delay_s=0.0123', '--out', tmp_path / 'x',
-                check=False)
-    assert proc.returncode == 2
-    assert 'plant.actuator.delay_s' in proc.stderr and 'whole number of steps' in proc.stderr
-    proc = quad('fly', '--set', 'plant.actuatr.delay_s=0.1', '--out', tmp_path / 'y', check=False)
-    assert proc.returncode == 2 and "unknown configuration key 'plant.actuatr'" in proc.stderr
-    proc = quad('fly', '--observers', 'Bad-Name', '--out', tmp_path / 'z', check=False)
-    assert proc.returncode == 2 and 'invalid observer name' in proc.stderr
-    assert not (tmp_path / 'x').exists()
-
-
-def test_config_show_prints_the_resolved_parameter_file():
-    import yaml
-    proc = quad('config', 'show', '--case', 'C', '--set', 'plant.actuator.delay_s=0.05')
-    cfg = yaml.safe_load(proc.stdout)
-    assert cfg['run']['ros__parameters']['case'] == 'C'
-    assert cfg['plant']['ros__parameters']['actuator']['delay_s'] == 0.05
-    assert cfg['controller']['ros__parameters']['kp'][2] == 5.25      # Table 3, k_pz5
-
-
-@pytest.mark.skipif(shutil.which('colcon') is None, reason='colcon not in this environment')
-def test_colcon_lists_and_builds_every_package(tmp_path):
-    ws = ROOT / 'ros2_ws'
-    listed = subprocess.run(['colcon', 'list', '--names-only', '--base-paths', str(ws / 'src')],
-                            capture_output=True, text=True, check=True).stdout.split()
-    assert sorted(listed) == ['quad_bringup', 'quad_msgs_py', 'quad_observers', 'quad_plant',
-                              'quad_smc']
-    build = subprocess.run(
-        ['colcon', 'build', '--base-paths', str(ws / 'src'), '--build-base', str(tmp_path / 'build'),
-         '--install-base', str(tmp_path / 'install'), '--event-handlers', 'console_direct-'],
-        capture_output=True, text=True, cwd=tmp_path, timeout=HANG_WATCHDOG_S)
-    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    for name in listed:
-        assert (tmp_path / 'install' / name / 'share' / name / 'package.xml').exists()
-        marker = tmp_path / 'install' / name / 'share' / 'ament_index' / 'resource_index' / 'packages' / name
-        assert marker.exists()
 
 
 @pytest.mark.graph

@@ -207,14 +207,16 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
     if mode == 'lockstep':
         from quad_bringup.config import resolve
         from quad_bringup.engine.inprocess import fly as fly_inprocess
+        from quad_bringup.evaluate.score import score_received
         rms = lambda tr: float(np.sqrt(tr['x'] ** 2 + tr['y'] ** 2 + tr['z'] ** 2))  # noqa: E731
         tilt = lambda x: float(np.max(np.arccos(np.cos(x[:, 6]) * np.cos(x[:, 8]))))  # noqa: E731
         alone = {}
         for name in OBSERVERS:
             alone_cfg = resolve(sets=[f'controller.feedback={name}',
                                       f'run.observers=[{",".join(OBSERVERS)}]'], duration_s=duration)
-            record = fly_inprocess(alone_cfg)
-            alone[name] = (rms(score_of_record(record, alone_cfg)['tracking_rmse']),
+            received = FlightData.receiving(alone_cfg)
+            record = fly_inprocess(alone_cfg, on_message=received.add_message)
+            alone[name] = (rms(score_received(received)['tracking_rmse']),
                            tilt(np.asarray(record.truth)))
         assert rms(score['tracking_rmse']) <= max(a for a, _ in alone.values()), \
             (score['tracking_rmse'], alone)
@@ -223,8 +225,3 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
     else:
         assert score['plant']['late_commands'] < n, score['plant']
     assert leftover_pids(out) == []
-
-
-def score_of_record(record, cfg):
-    from quad_bringup.evaluate.score import FlightData, score_flight
-    return score_flight(FlightData.from_record(record, cfg))

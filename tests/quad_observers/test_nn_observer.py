@@ -1,35 +1,35 @@
-"""The neural Luenberger observers (MLNN, SHLNN): gradients, learning, safeguards, weights."""
+"""The neural Luenberger observers (MLNN, SHLNN): gradients, learning, safeguards, weights, on
+the cores' own defaults (quad_plant's and quad_observers' default_config). Learning on an
+in-process flight: tests/integration/test_nn_observer_flight.py; the weights pinned by the
+run configuration: tests/quad_bringup/test_config_validation.py.
+"""
 from __future__ import annotations
 
-import copy
 import json
 
 import numpy as np
 import pytest
 
-from quad_bringup.config import ConfigError, resolve
-from quad_bringup.engine.inprocess import fly
+from coreconfig import configure, hover_control, observer_section
+
 from quad_observers.nn_observer import (INPUT_SETS, MLNNObserver, SHLNNObserver,
-                                        output_error, structure_matrices)
-from quad_observers.registry import observer_config
+                                        structure_matrices)
+from quad_observers.registry import default_config as observer_defaults
 from quad_observers.weights import load_network, shipped_path
 from quad_plant.dynamics import MEASURED_INDICES
-from quad_plant.mixing import mix
-from quad_plant.params import initial_rotor_speeds, vehicle_params
+from quad_plant.params import default_config as plant_defaults
 
 DT = 0.005
 
 
 def section(name='mlnn', sets=(), **changes):
-    cfg = resolve(sets=list(sets), pin_weights=False)
-    own = observer_config(cfg, name)
-    own.update(changes)
-    return own
+    """Observer `name`'s configuration from the defaults (its weights file not pinned)."""
+    cfg = configure(plant_defaults(), observer_defaults(), sets=sets, rate_hz=1.0 / DT)
+    return observer_section(cfg, name, **changes)
 
 
-def hover(cfg=None):
-    cfg = cfg or resolve(pin_weights=False)
-    return mix(initial_rotor_speeds(cfg), vehicle_params(cfg['vehicle']))
+def hover():
+    return hover_control(configure(plant_defaults()))
 
 
 # -- structure ---------------------------------------------------------------------------
@@ -110,42 +110,6 @@ def test_output_layer_recovers_a_constant_nonlinearity_with_frozen_hidden_layers
     assert np.allclose(g_hat, g_true, rtol=0.02, atol=0.01), g_hat
     for before, layer in zip(hidden_before, obs.network.layers[:-1]):
         assert np.array_equal(before, layer.W)
-
-
-@pytest.fixture(scope='module')
-def noise_free_flight():
-    """Noise and gusts off: what is left to learn is a deterministic function."""
-    cfg = resolve(sets=['plant.noise.enabled=false', 'plant.wind.enabled=false'],
-                  duration_s=40.0, pin_weights=False)
-    return cfg, fly(cfg)
-
-
-def _output_errors(obs, record, cfg):
-    u_prev = np.vstack([hover(cfg), record.control[:-1]])
-    obs.reset(record.measurement[0], u_prev[0])
-    errors = []
-    for k in range(len(record.t)):
-        errors.append(np.linalg.norm(output_error(record.measurement[k], obs.x)))
-        obs.step(record.measurement[k], u_prev[k], DT)
-    return np.array(errors)
-
-
-def test_all_layers_adapting_halve_the_output_error_on_a_noise_free_flight(noise_free_flight):
-    cfg, record = noise_free_flight
-    ten = int(10.0 / DT)
-    results = {}
-    for adapt in (True, False):
-        obs = MLNNObserver(section('mlnn', weights='none', seed=2, model_prior='none',
-                                   adapt=adapt, rate_scale=0.01), DT)
-        errors = _output_errors(obs, record, cfg)
-        results[adapt] = (np.sqrt(np.mean(errors[:ten] ** 2)),
-                          np.sqrt(np.mean(errors[-ten:] ** 2)))
-        if adapt:
-            assert all(layer_drift > 0 for key, layer_drift in obs.diagnostics().items()
-                       if key.startswith('drift_'))
-    first, last = results[True]
-    assert last <= 0.5 * first, results           # measured 0.016 -> 0.0010 (frozen: 0.019)
-    assert last < results[False][1], f'adapting does not beat frozen weights: {results}'
 
 
 # -- safeguards ------------------------------------------------------------------------------
@@ -237,41 +201,3 @@ def test_weights_file_problems_are_clear(tmp_path):
         load_network('shipped', 'mlnn/paper/nominal', expected_sha256='0' * 64)
     with pytest.raises(ValueError, match='layer sizes'):
         MLNNObserver(section('mlnn', hidden_sizes=[10, 15]), DT)
-
-
-def test_configuration_pins_the_weights_hash_and_refuses_training_seeds(tmp_path):
-    cfg = resolve(sets=['run.observers=[mlnn,smo]', 'controller.feedback=mlnn'])
-    from quad_observers.weights import file_sha256
-    assert cfg['mlnn']['weights_sha256'] == file_sha256(shipped_path())
-    with pytest.raises(ConfigError, match='reserved for training'):
-        resolve(seed=1_000_001)
-    with pytest.raises(ConfigError, match='file not found'):
-        resolve(sets=['run.observers=[mlnn]', 'controller.feedback=mlnn',
-                      f'mlnn.weights={tmp_path / "nope.json"}'])
-
-
-def test_in_process_flight_reports_observer_events_as_the_graph_does(tmp_path):
-    """A user observer's own event and a non-finite estimate: both reported (in the record
-    and the bag), the NaN estimate not published, the flight goes on."""
-    from quad_bringup.evaluate.score import score_bag
-    cfg = resolve(sets=['run.observers=[flaky,smo]', 'controller.feedback=smo',
-                        'run.observer_classes.flaky=observer_fixtures:FlakyObserver'],
-                  duration_s=1.0)
-    record = fly(copy.deepcopy(cfg), tmp_path / 'flight')
-    assert record.outcome == 'completed'
-    kinds = [(k, name, kind) for k, name, kind, _ in record.events]
-    assert kinds == [(2, 'flaky', 'observer'), (4, 'flaky', 'nan')]
-    score = score_bag(tmp_path / 'flight')
-    assert [e['kind'] for e in score['events']] == ['observer', 'nan']
-    assert 'hello: a user event' in score['events'][0]['detail']
-    assert score['mse']['flaky']['n'] == 199                 # step 4 was not published
-
-
-@pytest.mark.parametrize('sets, words', [
-    (['mlnn.hidden_sizes=[10,15]'], 'layer sizes'),
-    (['ekf.noise_model=bogus'], 'noise_model'),
-    (['smo.l1=[1,2]'], 'smo.l1'),
-])
-def test_bad_observer_sections_are_configuration_errors(sets, words):
-    with pytest.raises(ConfigError, match=words):
-        resolve(sets=sets)

@@ -1,5 +1,6 @@
-"""Tests of the simulated vehicle (quad_plant: params, mixing, dynamics, plant, noise) and of
-the configuration checks that protect it (quad_bringup.config.resolve).
+"""Tests of the simulated vehicle (quad_plant: params, mixing, dynamics, plant, noise), on
+quad_plant's own defaults (quad_plant.params.default_config). The configuration checks that
+protect it (quad_bringup.config.resolve): tests/quad_bringup/test_config_validation.py.
 
 Expected values are derived here from the physics (eq. 1-3 of Akhtar et al. 2024, the
 Bouabdallah mixing of paper-decisions.md "Plant") and from the configured numbers, never
@@ -14,11 +15,11 @@ import math
 import numpy as np
 import pytest
 
-from quad_bringup.config import ConfigError, resolve
+from coreconfig import configure
+
 from quad_plant.dynamics import MEASURED_INDICES, accelerations
 from quad_plant.mixing import gyro_speed, mix, mixing_matrix, unmix
-from quad_plant.noise import hold_steps_for
-from quad_plant.params import VehicleParams, random_stream, vehicle_params
+from quad_plant.params import VehicleParams, default_config, random_stream, vehicle_params
 from quad_plant.plant import Plant
 
 RATE_HZ = 200.0
@@ -29,9 +30,10 @@ QUOTED_HOVER = {'A': 226.0, 'B': 345.0, 'C': 376.0}
 
 
 def quiet_config(*sets: str) -> dict:
-    """Default configuration without wind and noise, starting at x = y = 0; then `sets`."""
-    return resolve(sets=['plant.wind.enabled=false', 'plant.noise.enabled=false',
-                         'plant.initial.xy_halfwidth_m=0', *sets])
+    """The plant's defaults without wind and noise, starting at x = y = 0; then `sets`."""
+    return configure(default_config(), rate_hz=RATE_HZ,
+                     sets=['plant.wind.enabled=false', 'plant.noise.enabled=false',
+                           'plant.initial.xy_halfwidth_m=0', *sets])
 
 
 def case_numbers(cfg: dict, case: str) -> dict:
@@ -463,43 +465,3 @@ def test_non_finite_or_malformed_command_raises(bad):
     plant.reset(np.full(4, 220.0))
     with pytest.raises(ValueError):
         plant.step(bad)
-
-
-# --------------------------------------------------------------------------------------
-# Configuration validation (resolve)
-# --------------------------------------------------------------------------------------
-def test_delay_not_whole_number_of_steps_is_rejected():
-    with pytest.raises(ConfigError, match=r'plant\.actuator\.delay_s.*whole number of steps'):
-        resolve(sets=['plant.actuator.delay_s=0.0123'])          # 2.46 steps at 200 Hz
-    # A whole number of steps at another rate is accepted (0.025 s at 400 Hz = 10 steps).
-    cfg = resolve(sets=['run.rate_hz=400'])
-    assert Plant(cfg).delay_steps == 10
-
-
-def test_noise_hold_not_divided_by_rate_is_rejected():
-    with pytest.raises(ConfigError, match=r'plant\.noise\.hold_s.*whole number of steps'):
-        resolve(sets=['run.rate_hz=333', 'plant.actuator.delay_s=0.0'])   # 33.3 steps
-    with pytest.raises(ConfigError, match=r'plant\.noise\.hold_s'):
-        resolve(sets=['plant.noise.hold_s=0.0123'])
-    resolve(sets=['run.rate_hz=400'])                             # 0.1 s = 40 steps: accepted
-    assert hold_steps_for(0.1, 400.0) == 40
-    with pytest.raises(ValueError, match='whole number of steps'):
-        hold_steps_for(0.1, 333.0)
-
-
-@pytest.mark.parametrize('key', ['plant.actuator.dealy_s', 'controller.reference.z_m',
-                                 'plant.substep'])
-def test_unknown_set_key_is_rejected_by_name(key):
-    with pytest.raises(ConfigError) as info:
-        resolve(sets=[f'{key}=0.01'])
-    assert key in str(info.value)
-
-
-def test_unknown_key_inside_existing_case_is_rejected():
-    with pytest.raises(ConfigError, match='mas'):
-        resolve(sets=['vehicle.cases.A.mas=2.0'])
-
-
-def test_incomplete_new_case_is_a_config_error():
-    with pytest.raises(ConfigError, match='Ix'):
-        resolve(sets=['vehicle.cases.D.mass=1.0'])

@@ -1,12 +1,12 @@
 """Tests of the sliding mode controller (quad_smc.controller, quad_smc.reference) in closed
-loop with the plant, without wind or noise, the true state fed back
-(`controller.feedback=truth`, `run.truth_oracle=true`, `run.observers=[smo]`).
+loop with the plant, without wind or noise, the true state fed back, on the cores' own
+defaults (quad_plant's and quad_smc's default_config).
 
 Step responses run the controller + plant directly (the order of inprocess.fly: sample k ->
 controller u_k -> plant integrates to k + 1) from a hover at (0, 0, 5) m with a step
 reference, because the configured reference of Section IV always starts at z = 0 and
 cannot express "hover, then step". The configured reference (--set controller.reference.*)
-is flown through the in-process engine.
+is flown through the in-process engine: tests/integration/test_controller_flight.py.
 
 Bounds on overshoot and settling were set from measured values (stated next to each bound)
 with margin; the physics behind them is in the comments.
@@ -18,16 +18,18 @@ import math
 import numpy as np
 import pytest
 
-from quad_bringup.config import resolve
-from quad_bringup.engine.inprocess import fly
+from coreconfig import configure
+
 from quad_plant.dynamics import accelerations
 from quad_plant.mixing import gyro_speed
+from quad_plant.params import default_config as plant_defaults
 from quad_plant.plant import Plant
 from quad_smc.controller import SlidingModeController, controller_model, sat
+from quad_smc.controller import default_config as controller_defaults
 from quad_smc.reference import Reference, ReferencePoint
 
-TRUTH_LOOP = ['plant.wind.enabled=false', 'plant.noise.enabled=false',
-              'controller.feedback=truth', 'run.truth_oracle=true', 'run.observers=[smo]']
+# No wind, no noise, the true state fed back (closed_loop feeds it itself).
+TRUTH_LOOP = ['plant.wind.enabled=false', 'plant.noise.enabled=false', 'controller.feedback=truth']
 HOVER_START = ['plant.initial.z_m=5.0', 'plant.initial.xy_halfwidth_m=0']
 T_STEP = 1.0
 IDX = {'x': 0, 'y': 2, 'z': 4, 'yaw': 10}
@@ -49,9 +51,15 @@ class StepReference:
         return ReferencePoint((x, y, z), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw)
 
 
+def core_config(*sets, case=None) -> dict:
+    """The plant's and the controller's defaults, TRUTH_LOOP, then `sets`."""
+    return configure(plant_defaults(), controller_defaults(), sets=[*TRUTH_LOOP, *sets],
+                     case=case)
+
+
 def closed_loop(reference, duration_s, *sets, case=None):
     """Plant + controller on the true state; returns t, truth, U, reference (per step)."""
-    cfg = resolve(sets=[*TRUTH_LOOP, *HOVER_START, *sets], case=case)
+    cfg = core_config(*HOVER_START, *sets, case=case)
     dt = 1.0 / cfg['run']['rate_hz']
     plant = Plant(cfg)
     ctl = SlidingModeController(cfg['controller'], controller_model(cfg), dt)
@@ -100,18 +108,17 @@ def test_sat_boundary_layer():
 
 
 def test_boundary_layer_must_be_positive():
-    cfg = resolve(sets=[*TRUTH_LOOP])
+    """(And at configuration time: tests/quad_bringup/test_config_validation.py.)"""
+    cfg = core_config()
     cfg['controller']['boundary_layer'] = [1, 1, 0.0, 1, 1, 1]
     with pytest.raises(ValueError, match='boundary_layer'):
         SlidingModeController(cfg['controller'], controller_model(cfg), 0.005)
-    with pytest.raises(ValueError, match='boundary_layer'):     # and at configuration time
-        resolve(sets=[*TRUTH_LOOP, 'controller.boundary_layer=[1, 1, 0.0, 1, 1, 1]'])
 
 
 def test_reference_values_at_sample_times():
     """Section IV read as (z, x, y): x = y = 1 m until 50 s, z ramps 0 -> 15 m over 0-50 s,
     then 15 -> 5 m over 50-90 s while x, y are back at 0; yaw 0."""
-    ref = Reference(resolve()['controller']['reference'])
+    ref = Reference(controller_defaults()['controller']['reference'])
     expected = {  # t: (x, y, z, zdot)
         0.0: (1.0, 1.0, 0.0, 15.0 / 50.0),
         25.0: (1.0, 1.0, 7.5, 0.3),
@@ -127,31 +134,6 @@ def test_reference_values_at_sample_times():
         assert (r.yaw, r.yaw_rate, r.yaw_acceleration) == (0.0, 0.0, 0.0)
     # The waypoint (z, x, y) = (15, 1, 1) just before 50 s.
     assert ref.at(49.999).position == pytest.approx((1.0, 1.0, 15.0), abs=1e-3)
-
-
-def test_paper_reference_flown_with_truth_feedback():
-    """The full 100 s flight of Section IV on the true state, no wind, no noise."""
-    rec = fly(resolve(sets=TRUTH_LOOP))
-    assert rec.outcome == 'completed', rec.reason
-    assert len(rec.t) == 20000
-    for t, (x, y, z, zd) in {0.0: (1, 1, 0, 0.3), 25.0: (1, 1, 7.5, 0.3),
-                             50.0: (0, 0, 15, -0.25), 70.0: (0, 0, 10, -0.25),
-                             95.0: (0, 0, 5, 0)}.items():
-        k = int(round(t * 200))
-        np.testing.assert_allclose(rec.reference[k, [0, 2, 4, 5, 10]], [x, y, z, zd, 0.0],
-                                   atol=1e-12)
-    err = rec.truth - rec.reference
-    # Measured: |x - x_d| <= 0.0123 m, |y - y_d| <= 0.0040 m on 10-49 s; the z ramp is
-    # tracked to 1e-9 m (the integral inside sat(s5) removes the ramp lag), yaw 1e-8 rad.
-    window = (rec.t >= 10) & (rec.t < 49)
-    assert np.abs(err[window][:, [0, 2]]).max() < 0.05
-    assert np.abs(err[window][:, 4]).max() < 1e-3
-    assert np.abs(err[:, 10]).max() < 1e-3
-    # Final hover at (0, 0, 5): U1 = m g within 1 % (measured within 4e-6).
-    mg = 0.65 * 9.81
-    final = rec.t >= 95
-    np.testing.assert_allclose(rec.control[final, 0], mg, rtol=0.01)
-    assert np.abs(err[final][:, [0, 2, 4]]).max() < 0.02          # measured 0.0041 m
 
 
 # --------------------------------------------------------------------------------------
@@ -263,7 +245,7 @@ def test_plant_realises_the_commanded_angular_accelerations(over_l):
     exactly the accelerations the sliding mode law asks for: kd ed + ks sat(s) + kp e
     (with /l on U2, U3 matching the plant's l U2, l U3 torques). With the literal /l on U4,
     psi'' is that demand divided by l."""
-    cfg = resolve(sets=[*TRUTH_LOOP, f'controller.yaw_torque_over_l={str(over_l).lower()}'])
+    cfg = core_config(f'controller.yaw_torque_over_l={str(over_l).lower()}')
     c = cfg['controller']
     dt = 1.0 / cfg['run']['rate_hz']
     model = controller_model(cfg)
@@ -320,7 +302,7 @@ def test_nominal_model_in_case_c_settles_below_reference():
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize('max_tilt', [0.4, 0.25])
 def test_combined_tilt_command_never_exceeds_limit(max_tilt):
-    cfg = resolve(sets=[*TRUTH_LOOP, f'controller.max_tilt_rad={max_tilt}'])
+    cfg = core_config(f'controller.max_tilt_rad={max_tilt}')
     dt = 1.0 / cfg['run']['rate_hz']
     model = controller_model(cfg)
     rng = np.random.default_rng(7)

@@ -1,11 +1,14 @@
 """Run configuration: ROS 2 parameter files, named overlays, `--set` paths, validation.
 
 A configuration file has one section per node, `<section>: ros__parameters: {...}`; the
-resolved configuration is the plain dict {section: params}. `default.yaml` defines every
-key; a named configuration (a file in this package's config folder, `--config NAME`) or a
-user file (`--config FILE`) is an overlay that may only change keys `default.yaml` has (new
-top-level sections are allowed: they configure user observers). `--set a.b.c=VALUE` sets one
-key; VALUE is parsed as YAML (numbers, lists, booleans, strings).
+resolved configuration is the plain dict {section: params}. The default configuration
+(`default_config`) defines every key: this package's `default.yaml` holds `run` and
+`training`, each core ships its own sections (quad_plant: `vehicle`, `plant`; quad_smc:
+`controller`; quad_observers: one per built-in observer). A named configuration (a file in
+this package's config folder, `--config NAME`) or a user file (`--config FILE`) is an
+overlay that may only change keys the default has (new top-level sections are allowed: they
+configure user observers). `--set a.b.c=VALUE` sets one key; VALUE is parsed as YAML
+(numbers, lists, booleans, strings).
 """
 from __future__ import annotations
 
@@ -58,6 +61,25 @@ def load_parameter_file(path) -> dict:
             raise ConfigError(f'{path}: {section}.ros__parameters must be a mapping')
         out[str(section)] = params
     return out
+
+
+def default_config() -> dict:
+    """The default configuration, in this order (that of the bag and `quad config show`):
+    `run` from default.yaml; the cores' own defaults (package data), quad_plant's `vehicle`
+    and `plant`, quad_smc's `controller`, quad_observers' `smo`, `mlnn`, `shlnn`, `ekf`;
+    then default.yaml's other sections (`training`). Each section has one home."""
+    from quad_observers.registry import default_config as observer_defaults
+    from quad_plant.params import default_config as plant_defaults
+    from quad_smc.controller import default_config as controller_defaults
+    own = load_parameter_file(config_dir() / 'default.yaml')
+    resolved = {'run': own.pop('run')}
+    for core in (plant_defaults(), controller_defaults(), observer_defaults()):
+        for section, params in core.items():
+            if section in resolved or section in own:
+                raise ConfigError(f'default section {section!r} is defined twice')
+            resolved[section] = params
+    resolved.update(own)
+    return resolved
 
 
 def _locate(name_or_file: str) -> Path:
@@ -167,10 +189,10 @@ def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
     run_overrides are `run` keys from command-line options (case, seed, duration_s, ...);
     None values are ignored. pin_weights: record the neural observers' weights-file hashes
     (off for `quad train`, which makes the file). base: start from this resolved
-    configuration (a bag's, for `quad replay`) instead of default.yaml; its keys must be
-    default.yaml's.
+    configuration (a bag's, for `quad replay`) instead of the defaults; its keys must be
+    the defaults' (default_config).
     """
-    resolved = load_parameter_file(config_dir() / 'default.yaml')
+    resolved = default_config()
     for section, params in (base or {}).items():    # user observers' sections are new
         if section in resolved:
             _overlay(resolved[section], params, section, strict=True)

@@ -1,4 +1,4 @@
-# The paper's literal values where the default deviates (see README "Paper decisions"):
+# The paper's literal values where the default deviates (see docs/paper-decisions.md):
 # actuator delay T = 0.25 s (Section IV.B), Table 1's drag coefficient d = 7.15e-7 in case A,
 # the literal /l on U4, and the neural observers as eq. (10) writes them (g_hat = the
 # network alone) with Table 3's learning rates unscaled.

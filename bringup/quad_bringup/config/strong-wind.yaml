@@ -1,4 +1,4 @@
-# The notes' recommended gust injection gain k_w = 1 1/s (default: 0.3 1/s; see README).
+# The notes' recommended gust injection gain k_w = 1 1/s (default: 0.3 1/s; see docs/paper-decisions.md).
 plant:
   ros__parameters:
     wind:

@@ -1,8 +1,13 @@
-"""The same core classes as the graph, stepped in one process in the graph's order.
+"""The same classes as the graph, stepped in one process in the graph's order.
 
-Order of one step k (README.md "One step k"): plant sample k -> every observer steps with y_k and
-u_{k-1} -> controller computes u_k from the feedback observer's estimate -> plant applies
-rotor_cmd_k and integrates to k+1.
+Order of one step k (docs/protocol.md "One step k"): plant sample k -> every observer steps
+with y_k and u_{k-1} -> controller computes u_k from the feedback observer's estimate ->
+plant applies rotor_cmd_k and integrates to k+1. Not only the numerics are the graph's: the
+protocol's rules are the very objects the nodes delegate to, each observer hosted by a
+quad_observers.host.ObserverHost, the feedback chosen by a quad_smc.selector.FeedbackSelector
+and the step order checked by a quad_plant.barrier.LockstepBarrier, on a wall clock of this
+engine's own that stands still except to let a wait of the graph run out (the controller's
+fallback on a feedback observer that published no estimate for step k).
 
 Every value that crosses a topic in the graph crosses it here too: it is converted to its
 ROS message by quad_msgs_py.convert and read back by the converter the receiving node uses
@@ -22,12 +27,14 @@ from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
 from quad_msgs_py import topics as T
 from quad_msgs_py.graph import active_observers
-from quad_observers.base import drained_events
+from quad_observers.host import ObserverHost
 from quad_observers.registry import load_class, observer_config
+from quad_plant.barrier import CONTROLLER, LockstepBarrier
 from quad_plant.mixing import mix, rotor_thrusts
 from quad_plant.params import initial_rotor_speeds, vehicle_params
 from quad_plant.plant import Plant, steps_for
 from quad_smc.controller import SlidingModeController, controller_model
+from quad_smc.selector import Compute, FeedbackSelector
 
 
 @dataclass
@@ -57,14 +64,11 @@ class _Wire:
 
             from quad_msgs_py.qos import offered_qos_yaml, qos_for
 
-            import json
-
             from ..record.bag import BagWriter
-            from ..runinfo import run_metadata
+            from ..runinfo import quad_run_record, run_metadata
             self.serialize = serialize_message
             self.writer = BagWriter(bag_dir)
-            self.writer.add_metadata('quad_run', {'config': json.dumps(run_metadata(cfg),
-                                                                       sort_keys=True)})
+            self.writer.add_metadata('quad_run', quad_run_record(run_metadata(cfg)))
             for topic, type_name in T.recorded_topics(active_observers(cfg)):
                 self.writer.add_topic(topic, type_name, offered_qos_yaml(qos_for(topic)))
 
@@ -86,26 +90,45 @@ class _Wire:
             self.writer.close()
 
 
+class _Clock:
+    """The engine's wall clock (s): it stands still; wait() lets a wait of the graph run out."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def wait(self, seconds: float):
+        self.now += seconds
+
+
 def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
     """Fly one flight. bag_dir: write the bag there. on_message(topic, msg, stamp_ns): called
     with every message the graph would send (what the recorder would write), in order."""
     from std_msgs.msg import String
-    run = cfg['run']
+    run, ctrl = cfg['run'], cfg['controller']
     rate = float(run['rate_hz'])
     dt = 1.0 / rate
     n_steps = steps_for(run['duration_s'], rate, 'run.duration_s')
     plant = Plant(cfg)
-    controller = SlidingModeController(cfg['controller'], controller_model(cfg), dt)
+    controller = SlidingModeController(ctrl, controller_model(cfg), dt)
     names = active_observers(cfg)
     classes = run['observer_classes']
-    observers = {name: load_class(classes.get(name, name))(observer_config(cfg, name), dt)
-                 for name in names}
-    feedback = cfg['controller']['feedback']
-    wire = _Wire(cfg, bag_dir, on_message)
-    wire.send(T.FEEDBACK, String(data=feedback), 0)
-
     rotor_prev = initial_rotor_speeds(cfg)
-    u_prev = mix(rotor_prev, vehicle_params(cfg['vehicle']))      # u_{-1}: hover
+    hover = mix(rotor_prev, vehicle_params(cfg['vehicle']))          # u_{-1}
+    hosts = {name: ObserverHost(load_class(classes.get(name, name))(observer_config(cfg, name), dt),
+                                hover, dt, D.EVENT_KINDS) for name in names}
+    clock = _Clock()
+    selector = FeedbackSelector(ctrl['feedback'], names, ctrl['fallback_order'],
+                                ctrl['fallback_timeout_s'], stamp_of=lambda k: C.stamp_ns(k, rate),
+                                clock=clock)
+    barrier = LockstepBarrier(names, run['timeout_s'], run['startup_timeout_s'],
+                              run['recorder_window_steps'], clock=clock)
+    wire = _Wire(cfg, bag_dir, on_message)
+    wire.send(T.FEEDBACK, String(data=selector.feedback), 0)
+
+    u_prev = None                       # the control of the step before
     noise_variance = plant.noise_variance
     sample = plant.reset(rotor_prev)
     rec = {key: [] for key in ('truth', 'measurement', 'wind', 'rotor_speeds', 'rotor_cmd',
@@ -113,6 +136,7 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
     est = {name: [] for name in names}
     events = []
     outcome, reason = 'completed', ''
+    barrier.start()
     try:
         for k in range(n_steps):
             stamp = C.stamp_ns(k, rate)
@@ -125,51 +149,44 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
             wire.send(T.ROTOR_SPEEDS, C.rotors_to_joint_state(sample.rotor_speeds, sample.thrusts,
                                                               stamp), stamp)
             wire.send(T.CLOCK, C.clock_msg(stamp), stamp)
+            barrier.published(k)
             # observers -> controller, recorder
             estimates = {}
-            for name, obs in observers.items():
-                if getattr(obs, 'uses_truth', False):
-                    value = np.asarray(obs.estimate_from_truth(truth.copy()), dtype=float)
-                else:
-                    if k == 0:
-                        obs.start_step = 0
-                        obs.reset(y.copy(), u_prev.copy())
-                    value = np.asarray(obs.step(y.copy(), u_prev.copy(), dt), dtype=float)
-                    for kind, detail in drained_events(obs):
-                        if kind not in D.EVENT_KINDS:       # as the observer node maps them
-                            kind, detail = 'observer', f'{kind}: {detail}'
-                        events.append((k, name, kind, detail))
-                        wire.event(name, kind, stamp, f'step {k}: {detail}')
-                if value.shape != (12,) or not np.all(np.isfinite(value)):
-                    # The node does not publish it; the controller holds the last estimate.
-                    detail = (f'step {k}: the observer returned a non-finite or mis-sized '
-                              f'estimate {value.tolist()}; not published')
-                    events.append((k, name, 'nan', detail))
-                    wire.event(name, 'nan', stamp, detail)
+            for name, host in hosts.items():
+                result = (host.truth(k, truth) if host.uses_truth else
+                          host.step(k, y, host.control_for(k, u_prev)))
+                # (the record keeps the core's own detail, /diagnostics prefixes 'step k: ')
+                events += [(k, name, kind, detail) for kind, detail in result.events + result.guard]
+                for kind, detail in result.reports():
+                    wire.event(name, kind, stamp, detail)
+                # (every participant delivers here: the graph's stall on an estimate that
+                # was not published is not modelled)
+                barrier.delivered(name, k)
+                if result.estimate is None:
+                    # The node does not publish it; the controller falls back (below).
                     estimates[name] = np.full(12, np.nan)
                     continue
                 estimates[name] = C.odometry_to_state(wire.send(
-                    T.estimate_topic(name), C.state_to_odometry(value, stamp), stamp))
+                    T.estimate_topic(name), C.state_to_odometry(result.estimate, stamp), stamp))
+                selector.offer(name, k, stamp, estimates[name])
             # controller -> plant, observers, recorder
-            if not np.all(np.isfinite(estimates[feedback])):
-                # as the controller node: fall back to the first observer that has step k
-                order = [n for n in cfg['controller']['fallback_order'] if n in names] + names
-                usable = [n for n in dict.fromkeys(order) if n != feedback
-                          and np.all(np.isfinite(estimates[n]))]
-                if not usable:
-                    raise RuntimeError(f'no observer has a finite estimate at step {k}')
-                # (the node does not publish a non-finite estimate: the controller's
-                # fallback timeout is what the graph sees)
-                detail = (f'{feedback} -> {usable[0]} at step {k}: {feedback} delivered no '
-                          f"estimate for step {k} within {cfg['controller']['fallback_timeout_s']}"
-                          f' s of another observer')
-                feedback = usable[0]
-                wire.send(T.FEEDBACK, String(data=feedback), stamp)
-                events.append((k, 'controller', 'fallback', detail))
-                wire.event('controller', 'fallback', stamp, detail)
-            out = controller.step(k / rate, estimates[feedback])     # t_k as the node does
+            decision = selector.decide()
+            while not isinstance(decision, Compute):
+                if decision is None:
+                    # The feedback observer delivered no estimate for step k: the graph's
+                    # controller falls back after fallback_timeout_s (wall).
+                    clock.wait(2 * selector.fallback_timeout_s)
+                    decision = selector.check()
+                    if decision is None:
+                        raise RuntimeError(f'no observer has a finite estimate at step {k}')
+                wire.send(T.FEEDBACK, String(data=decision.feedback), stamp)
+                events.append((k, CONTROLLER, decision.kind, decision.detail))
+                wire.event(CONTROLLER, decision.kind, stamp, decision.detail)
+                decision = selector.decide()
+            out = controller.step(k / rate, decision.estimate)      # t_k as the node does
             cmd = C.joint_state_to_rotors(wire.send(T.ROTOR_CMD, C.rotors_to_joint_state(
                 out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model), stamp), stamp))
+            barrier.delivered(CONTROLLER, k)
             control = C.wrench_to_control(wire.send(T.CONTROL, C.control_to_wrench(out.U, stamp),
                                                     stamp))
             reference = C.odometry_to_state(wire.send(
@@ -180,6 +197,10 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
                 rec[key].append(value)
             for name in names:
                 est[name].append(estimates[name])
+            barrier.recorder_progress(k)            # (the wire wrote the step synchronously)
+            missing = barrier.missing()
+            if missing:
+                raise RuntimeError(f'step {k}: the lockstep barrier still waits for {missing}')
             if k == n_steps - 1:
                 break
             sample = plant.step(cmd)

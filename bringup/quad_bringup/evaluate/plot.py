@@ -8,7 +8,7 @@ figures show exactly what `quad score` scores:
   the desired roll and pitch of the x-y loop) and each observer's estimate;
 - ``controls.png`` (Fig. 7): the commanded U1 (N), U2, U3, U4 (N m) of /quad/control;
 - ``errors.png``: estimation error truth - estimate per state and observer (angles
-  wrapped to (-pi, pi]), each panel titled with the observers' MSE over the whole flight
+  wrapped to [-pi, pi]), each panel titled with the observers' MSE over the whole flight
   (the score's Table 4 numbers, computed from every sample, not only the plotted ones);
 - ``measurement.png``: the noisy measurement against the truth.
 
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_msgs_py import topics as T
+from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES
 
 from .score import ANGLE_NAMES, CONTROL_NAMES, FlightData, ScoreError, mse_row, score_flight
@@ -68,10 +69,6 @@ def default_out_dir(bag_path) -> Path:
     if p.is_file() and (p.parent / 'metadata.yaml').is_file():
         p = p.parent
     return p.parent / 'plots'
-
-
-def _wrap(a):
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 def _observers(data: FlightData) -> list[str]:
@@ -210,7 +207,7 @@ def _errors_figure(data, grid, observers, colors, title):
             e = grid.select({s: data.truth[s] for s in est}, idx)[1] - e
             for j, name in enumerate(MEASURED_NAMES):
                 if name in ANGLE_NAMES:
-                    e[:, j] = _wrap(e[:, j])
+                    e[:, j] = wrap_angle_error(e[:, j])
         err[n] = (t, e)
     for j, (ax, name) in enumerate(zip(axes, MEASURED_NAMES)):
         ax.axhline(0.0, color='0.6', lw=0.5)

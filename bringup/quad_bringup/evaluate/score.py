@@ -1,7 +1,10 @@
-"""Scores from a bag: Table 4's MSE per observer and state, and what the figures show.
+"""Scores of a flight: Table 4's MSE per observer and state, and what the figures show.
 
-Everything is computed from the recorded messages alone (the bag is the evidence), so
-`quad score BAG --format json` prints exactly the run's score.json.
+Everything is computed from the flight's messages alone: those recorded in its bag (the
+bag is the evidence, so `quad score BAG --format json` prints exactly the run's
+score.json), or the same messages received as the in-process engine sends them
+(`FlightData.receiving`, a flight scored without a bag), through the same per-message
+code, so both give the same score.
 MSE = mean over samples of (x_true - x_hat)^2 per state (the paper's MATLAB mean()), over
 the samples where both exist (an observer's active window); angle errors are wrapped.
 """
@@ -17,6 +20,7 @@ from rclpy.serialization import deserialize_message
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
 from quad_msgs_py.diagnostics import parse_event, parse_health
+from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES
 
 from ..record.bag import BagError, open_bag
@@ -31,53 +35,67 @@ class ScoreError(Exception):
     """The bag cannot be scored (with what could still be read)."""
 
 
-def _wrap(a):
-    return np.arctan2(np.sin(a), np.cos(a))
+#: The topics the scorer reads besides the estimates (/observers/<name>/estimate).
+SCORED_TOPICS = frozenset({T.TRUTH, T.MEASUREMENT, T.REFERENCE, T.CONTROL, T.DIAGNOSTICS,
+                           T.FEEDBACK})
+#: What a message the scorer cannot take raises (it is skipped and counted as a problem).
+_UNDECODABLE = (C.MessageError, ValueError, TypeError, RuntimeError, AttributeError)
+
+
+def _scored_type(topic: str) -> str | None:
+    """The graph's type of a topic the scorer reads, None for a topic it leaves alone."""
+    if topic in SCORED_TOPICS:
+        return T.MESSAGE_TYPES[topic]
+    if T.observer_from_topic(topic) is not None:
+        return T.ESTIMATE_TYPE
+    return None
+
+
+def _type_name(msg) -> str:
+    """'pkg/msg/Type' of an rclpy message object (e.g. nav_msgs/msg/Odometry)."""
+    cls = type(msg)
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
 
 
 class FlightData:
-    """The decoded per-step series of one bag, keyed by step stamps (ns).
+    """The decoded per-step series of one flight, keyed by step stamps (ns).
 
-    Reads what can be read: a truncated bag up to its last complete chunk, a bag missing
-    topics without them, a topic of the wrong type not at all; ``problems`` says what was
-    wrong and what that leaves unscored. Raises ScoreError (never anything else for a bad
-    bag) when nothing of a quadsitl flight can be read: not a bag, a foreign bag, a bag cut
-    before its first complete chunk.
+    Two sources, one per-message path (`add_message`): a bag (``FlightData(bag_path)``,
+    each message deserialized) or a flight's messages as they are sent
+    (`FlightData.receiving(cfg)`, fed by the in-process engine's ``on_message``, then
+    `finish()`): the same messages give the same data, so the same score.
+
+    From a bag, reads what can be read: a truncated bag up to its last complete chunk, a
+    bag missing topics without them, a topic of the wrong type not at all; ``problems``
+    says what was wrong and what that leaves unscored. Raises ScoreError (never anything
+    else for a bad bag) when nothing of a quadsitl flight can be read: not a bag, a foreign
+    bag, a bag cut before its first complete chunk.
     """
 
     def __init__(self, bag_path):
-        self.bag_path = Path(bag_path)
+        bag_path = Path(bag_path)
         try:
             reader = open_bag(bag_path)
         except BagError as exc:
             raise ScoreError(str(exc)) from None
-        self.problems = list(getattr(reader, 'problems', []))
-        self.complete = bool(getattr(reader, 'complete', True))
-        self.run = self._run_metadata(reader)
-        self.truth: dict[int, np.ndarray] = {}
-        self.measurement: dict[int, np.ndarray] = {}
-        self.reference: dict[int, np.ndarray] = {}
-        self.control: dict[int, np.ndarray] = {}
-        self.estimates: dict[str, dict[int, np.ndarray]] = {}
-        self.events: list[dict] = []
-        self.plant_health: dict = {}        # the plant's last health report (str values)
-        self.feedback: list[tuple[int, str]] = []
-        wanted = self._wanted_topics(reader.topics)
+        self._begin(bag_path, self._run_metadata(reader),
+                    problems=list(getattr(reader, 'problems', [])),
+                    complete=bool(getattr(reader, 'complete', True)))
+        wanted = {topic: expected for topic, type_name in reader.topics.items()
+                  if (expected := self._admit(topic, type_name)) is not None}
+        self._topics = dict(reader.topics)
+        self._accepted = set(wanted)
         classes = {topic: T.message_class(expected) for topic, expected in wanted.items()}
-        bad: dict[str, int] = {}
-        first_error = None
         last_log = None
         try:
             for topic, _, log_time, data in (reader.messages(sorted(wanted)) if wanted
                                              else ()):
-                cls = classes[topic]
                 try:
-                    msg = deserialize_message(data, cls)
-                    self._add(topic, msg, log_time)
-                except (C.MessageError, ValueError, TypeError, RuntimeError,
-                        AttributeError) as exc:
-                    bad[topic] = bad.get(topic, 0) + 1
-                    first_error = first_error or f'{topic}: {exc}'
+                    msg = deserialize_message(data, classes[topic])
+                except _UNDECODABLE as exc:
+                    self._skip(topic, exc)
+                else:
+                    self._take(topic, msg, log_time)
                 last_log = log_time
         except Exception as exc:  # noqa: BLE001 - any reader failure: keep what was read
             self.complete = False
@@ -86,13 +104,95 @@ class FlightData:
             why = str(exc) if isinstance(exc, BagError) else f'{type(exc).__name__}: {exc}'
             self.problems.append(f'reading stopped {upto}: {why}; scored the messages read '
                                  'before it')
+        self._end(reader.message_counts)
+
+    @classmethod
+    def receiving(cls, cfg: dict) -> 'FlightData':
+        """Empty, to be fed every message of the flight of `cfg` as it is sent, then
+        finished: ``data = FlightData.receiving(cfg); fly(cfg, on_message=data.add_message);
+        data.finish()``. The run metadata is what the bag would store (`run_metadata`,
+        through its JSON), so the data, and the score, equal those of the flight's bag."""
+        from ..runinfo import quad_run_record, run_metadata
+        data = cls.__new__(cls)
+        data._begin(None, cls._parse_run(quad_run_record(run_metadata(cfg))['config']),
+                    problems=[], complete=True)
+        data._topics = {}
+        return data
+
+    def add_message(self, topic: str, msg, log_time: int) -> None:
+        """One message of the flight (a received one; a bag's are read in the constructor):
+        taken if the scorer reads its topic, skipped (and counted) if it cannot be."""
+        if topic not in self._topics:
+            self._topics[topic] = _type_name(msg)
+            if self._admit(topic, self._topics[topic]) is not None:
+                self._accepted.add(topic)
+        if topic in self._accepted:
+            self._take(topic, msg, log_time)
+
+    def finish(self) -> 'FlightData':
+        """After the last received message: the same checks as a bag's (ScoreError if
+        nothing can be scored). Returns self."""
+        if not self._finished:
+            self._end(dict)      # (message counts: only asked of a bag cut short)
+        return self
+
+    # --- the one path of every message, whatever its source --------------------------
+    def _begin(self, bag_path, run, problems: list, complete: bool) -> None:
+        self.bag_path = bag_path
+        self.problems = problems
+        self.complete = complete
+        self.run = run
+        self.truth: dict[int, np.ndarray] = {}
+        self.measurement: dict[int, np.ndarray] = {}
+        self.reference: dict[int, np.ndarray] = {}
+        self.control: dict[int, np.ndarray] = {}
+        self.estimates: dict[str, dict[int, np.ndarray]] = {}
+        self.events: list[dict] = []
+        self.plant_health: dict = {}        # the plant's last health report (str values)
+        self.feedback: list[tuple[int, str]] = []
+        self._accepted: set[str] = set()    # received topics the scorer reads
+        self._undecodable: dict[str, int] = {}
+        self._first_error = None
+        self._finished = False
+
+    def _admit(self, topic: str, type_name) -> str | None:
+        """The expected type of a scored topic recorded with the graph's type ('pkg/Type'
+        accepted for 'pkg/msg/Type'); a scored topic of another type is a problem (None),
+        topics of no interest are left alone (None)."""
+        expected = _scored_type(topic)
+        if expected is None:
+            return None
+        if type_name not in (expected, expected.replace('/msg/', '/')):
+            self.problems.append(f'{topic} has type {type_name or "(no schema)"}, not '
+                                 f'{expected}: its messages were skipped')
+            return None
+        try:
+            T.message_class(expected)
+        except ValueError as exc:  # pragma: no cover - the graph's own types
+            self.problems.append(f'{topic}: {exc}: its messages were skipped')
+            return None
+        return expected
+
+    def _take(self, topic, msg, log_time) -> None:
+        try:
+            self._add(topic, msg, log_time)
+        except _UNDECODABLE as exc:
+            self._skip(topic, exc)
+
+    def _skip(self, topic, exc) -> None:
+        self._undecodable[topic] = self._undecodable.get(topic, 0) + 1
+        self._first_error = self._first_error or f'{topic}: {exc}'
+
+    def _end(self, message_counts) -> None:
+        bad = self._undecodable
         if bad:
             self.problems.append(
                 f'{sum(bad.values())} messages could not be decoded and were skipped ('
                 + ', '.join(f'{t}: {n}' for t, n in sorted(bad.items()))
-                + f'; first: {first_error})')
+                + f'; first: {self._first_error})')
         self._drop_foreign_stamps()
-        self._check(reader, wanted)
+        self._check(message_counts)
+        self._finished = True
 
     def _drop_foreign_stamps(self) -> None:
         """Keep only messages stamped at a step of the flight (a stamp /quad/truth has):
@@ -112,57 +212,38 @@ class FlightData:
             self.problems.append(f'{dropped} messages stamped outside the flight\'s steps '
                                  '(no /quad/truth at their stamp) were ignored')
 
-    @staticmethod
-    def _run_metadata(reader) -> dict | None:
+    @classmethod
+    def _run_metadata(cls, reader) -> dict | None:
         meta = reader.metadata('quad_run')
         if not meta or 'config' not in meta:
             return None
+        return cls._parse_run(meta['config'])
+
+    @staticmethod
+    def _parse_run(text: str) -> dict:
+        """The quad_run record's JSON; {'_unreadable': True} if not a run's."""
         try:
-            run = json.loads(meta['config'])
+            run = json.loads(text)
         except ValueError:
             run = None
         if not isinstance(run, dict) or not isinstance(run.get('config', {}), dict):
             return {'_unreadable': True}
         return run
 
-    def _wanted_topics(self, topics: dict) -> dict[str, str]:
-        """{topic: type} of the scored topics recorded with the graph's type ('pkg/Type'
-        accepted for 'pkg/msg/Type'); a scored topic of another type is a problem, topics of
-        no interest are left alone."""
-        scored = {T.TRUTH, T.MEASUREMENT, T.REFERENCE, T.CONTROL, T.DIAGNOSTICS, T.FEEDBACK}
-        wanted = {}
-        for topic, type_name in topics.items():
-            if topic in scored:
-                expected = T.MESSAGE_TYPES[topic]
-            elif T.observer_from_topic(topic) is not None:
-                expected = T.ESTIMATE_TYPE
-            else:
-                continue
-            if type_name not in (expected, expected.replace('/msg/', '/')):
-                self.problems.append(f'{topic} has type {type_name or "(no schema)"}, not '
-                                     f'{expected}: its messages were skipped')
-                continue
-            try:
-                T.message_class(expected)
-            except ValueError as exc:  # pragma: no cover - the graph's own types
-                self.problems.append(f'{topic}: {exc}: its messages were skipped')
-                continue
-            wanted[topic] = expected
-        return wanted
-
-    def _check(self, reader, wanted: dict) -> None:
-        """Problems for what is missing, or ScoreError if nothing can be scored."""
-        path = self.bag_path
+    def _check(self, message_counts) -> None:
+        """Problems for what is missing, or ScoreError if nothing can be scored
+        (message_counts() -> {topic: n}: what the source holds)."""
+        path = self.bag_path if self.bag_path is not None else 'the flight\'s messages'
         if not (self.truth or self.measurement or self.estimates or self.control
                 or self.reference):
-            topics = getattr(reader, 'topics', {})
+            topics = self._topics
             if not self.complete:
                 why = ('the bag is cut short and holds no complete chunk of flight data'
-                       if not any(reader.message_counts().values()) else
+                       if not any(message_counts().values()) else
                        'the bag is cut short and its readable part holds no flight data')
             elif not topics:
                 why = 'the bag holds no topics'
-            elif not wanted:
+            elif not self._accepted:
                 why = ('not a quadsitl flight: no topic is a scored graph topic of the graph\'s '
                        'type (/quad/truth, /quad/measurement, /quad/control, '
                        '/observers/<name>/estimate, ...)')
@@ -200,27 +281,6 @@ class FlightData:
                                          + ', '.join(missing))
         if not self.control:
             self.problems.append('no /quad/control messages: no control effort')
-
-    @classmethod
-    def from_record(cls, record, cfg: dict) -> 'FlightData':
-        """The same series from an in-process FlightRecord (the scorer then runs unchanged)."""
-        data = cls.__new__(cls)
-        data.bag_path, data.problems = None, []
-        data.run = {'case': cfg['run']['case'], 'seed': cfg['run']['seed'], 'config': cfg}
-        stamps = [C.stamp_ns(k, cfg['run']['rate_hz']) for k in range(len(record.t))]
-        series = lambda values: dict(zip(stamps, np.asarray(values)))  # noqa: E731
-        data.truth, data.measurement = series(record.truth), series(record.measurement)
-        data.reference, data.control = series(record.reference), series(record.control)
-        data.estimates = {name: {s: v for s, v in series(values).items() if np.all(np.isfinite(v))}
-                          for name, values in record.estimates.items()}   # unpublished: NaN
-        data.events = [{'t': k / cfg['run']['rate_hz'], 'kind': kind, 'detail': f'{name}: {detail}'}
-                       for k, name, kind, detail in record.events]
-        if record.outcome == 'diverged':
-            data.events.append({'t': len(record.t) / cfg['run']['rate_hz'], 'kind': 'diverged',
-                                'detail': record.reason})
-        data.feedback = [(0, cfg['controller']['feedback'])]
-        data.plant_health = {'late_commands': '0', 'timeouts': '0'}   # lockstep, one process
-        return data
 
     def _add(self, topic, msg, log_time):
         if topic == T.TRUTH:
@@ -269,7 +329,7 @@ def mse_row(truth: dict, values: dict, indices, window=None) -> dict | None:
     for j, name in enumerate(MEASURED_NAMES):
         err = x_true[:, j] - est[:, j]
         if name in ANGLE_NAMES:
-            err = _wrap(err)
+            err = wrap_angle_error(err)
         row[name] = float(np.mean(err ** 2))
     row.update(n=int(len(stamps)), t_start=float(stamps[0] / 1e9), t_end=float(stamps[-1] / 1e9))
     return row
@@ -319,7 +379,7 @@ def score_flight(data: FlightData, window=None) -> dict:
             for name, i in (('x', 0), ('y', 2), ('z', 4), ('psi', 10)):
                 err = r[:, i] - x[:, i]
                 if name == 'psi':
-                    err = _wrap(err)
+                    err = wrap_angle_error(err)
                 tracking[name] = float(math.sqrt(np.mean(err ** 2)))
             tracking['window'] = [float(sel[0] / 1e9), float(sel[-1] / 1e9)]
     control = {}
@@ -448,6 +508,10 @@ def unscored_score(bag_path, reason: str) -> dict:
         run = FlightData._run_metadata(open_bag(bag_path)) or {}
     except BagError:
         pass
+    return _unscored(run, reason)
+
+
+def _unscored(run: dict, reason: str) -> dict:
     if run.get('_unreadable'):
         run = {}
     return {'schema': SCHEMA_VERSION, 'case': run.get('case'), 'seed': run.get('seed'),
@@ -457,13 +521,27 @@ def unscored_score(bag_path, reason: str) -> dict:
             'problems': [reason]}
 
 
-def write_run_scores(out_dir, bag_dir) -> dict:
-    """score.json and table.md of a run folder."""
+def score_received(data: FlightData) -> dict:
+    """score.json's dict of a flight received message by message (`FlightData.receiving`,
+    fed to the end): the score its bag would get, the unscored score if nothing can be."""
+    try:
+        return score_flight(data.finish())
+    except ScoreError as exc:
+        return _unscored(data.run or {}, str(exc))
+
+
+def write_score_files(out_dir, score: dict) -> dict:
+    """score.json and table.md of a run folder, from its score; returns the score."""
     out_dir = Path(out_dir)
+    (out_dir / 'score.json').write_text(json.dumps(score, indent=1, sort_keys=True) + '\n')
+    (out_dir / 'table.md').write_text(format_table(score))
+    return score
+
+
+def write_run_scores(out_dir, bag_dir) -> dict:
+    """score.json and table.md of a run folder, scored from its bag."""
     try:
         score = score_bag(bag_dir)
     except ScoreError as exc:   # e.g. a flight aborted before its first step: say so
         score = unscored_score(bag_dir, str(exc))
-    (out_dir / 'score.json').write_text(json.dumps(score, indent=1, sort_keys=True) + '\n')
-    (out_dir / 'table.md').write_text(format_table(score))
-    return score
+    return write_score_files(out_dir, score)

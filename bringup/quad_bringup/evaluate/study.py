@@ -1,10 +1,17 @@
-"""The paper's comparison (Table 4) measured on our plant, and what each MLNN ingredient adds.
+"""`quad study`: the paper's comparison (Table 4) measured on our plant, and what each
+MLNN ingredient adds.
 
-    ros2_ws/run python -m quad_bringup.evaluate.study --out study/ [--seeds 1-5] [--workers 2]
+    ros2_ws/run quad study [--out study] [--seeds 1-5] [--duration 100] [--workers 2]
+                           [--scheduler ADDRESS] [--bag] [--quiet]
 
-Flights run on the in-process engine (the graph's core classes in the graph's order) in a
-process pool, each scored by the same scorer as a bag (`FlightData.from_record`). Writes
-study.json (every flight's score) and study.md (the tables the README quotes):
+Every flight is a task of `quad sweep`'s engine (`sweep.run_sweep`: Dask, by default a
+LocalCluster on 127.0.0.1) on the in-process engine (the graph's core classes in the
+graph's order), scored from its messages as they are sent, without a bag (`--bag` writes
+each flight's bag too), into its run folder `OUT/flights/<group>-<case>-<seed>/`.
+Statistics over seeds are `summary.summarise`'s, per group of flights: every flight
+counts, its outcome counted beside (the rule and why: evaluate/summary.py). Writes
+study.json (every flight's score with its job, each group's summary, the failed flights)
+and study.md (the tables docs/results.md quotes):
 - per case A/B/C: MSE per state and observer, mean and sample spread over seeds, beside
   the paper's Table 4, on flights the EKF flies (the one observer that flies all three
   cases); the measurement row; tracking RMSE; control total variation;
@@ -15,24 +22,19 @@ study.json (every flight's score) and study.md (the tables the README quotes):
 """
 from __future__ import annotations
 
-import argparse
-import copy
 import json
-import sys
-from concurrent.futures import ProcessPoolExecutor
+import re
 from pathlib import Path
 
-import numpy as np
-
 from ..config import resolve
-from .score import FlightData, score_flight
+from .summary import STATES, summarise
+from .sweep import run_sweep
 
 OBSERVERS = ['mlnn', 'shlnn', 'ekf', 'smo']
 #: The EKF that treats the held noise as white, added as a user-class observer: what a
 #: filter that ignores the hold achieves (and how users add an observer).
 WHITE_EKF = 'ekf_white'
 COLUMNS = OBSERVERS + [WHITE_EKF]
-STATES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
 
 #: Table 4 of the paper: observer -> case -> state -> MSE.
 PAPER_TABLE_4 = {
@@ -57,18 +59,21 @@ ABLATIONS = {
 }
 
 
-def flight_score(job: dict) -> dict:
-    from ..engine.inprocess import fly
+def flight_config(job: dict) -> dict:
+    """The resolved configuration of one of the study's flights (see `jobs`)."""
     cfg = resolve(None, job['sets'], case=job['case'], seed=job['seed'],
                   duration_s=job['duration_s'])
     if job.get('white_ekf'):
         cfg[WHITE_EKF] = dict(cfg['ekf'], noise_model='white')
         cfg['run']['observers'].append(WHITE_EKF)
         cfg['run']['observer_classes'][WHITE_EKF] = 'quad_observers.ekf:ExtendedKalmanFilter'
-    record = fly(copy.deepcopy(cfg))
-    score = score_flight(FlightData.from_record(record, cfg))
-    score['job'] = job
-    return score
+    return cfg
+
+
+def run_folder_name(job: dict) -> str:
+    """`<group>-<case>-<seed>`, the group in lower-case words joined by '-'."""
+    group = re.sub(r'[^a-z0-9]+', '-', job['group'].lower()).strip('-')
+    return f"{group}-{job['case']}-{job['seed']}"
 
 
 TABLE = 'table 4 (EKF feedback)'
@@ -101,126 +106,114 @@ def jobs(seeds, duration_s) -> list[dict]:
     return out
 
 
-def _stats(values):
-    a = np.array(values, dtype=float)
-    spread = float(a.std(ddof=1)) if len(a) > 1 else float('nan')
-    return float(a.mean()), spread
+def summaries_by_group(scores: list[dict]) -> dict:
+    """{group: summary.summarise of the group's scores} (each score carries its 'job')."""
+    groups: dict[str, list] = {}
+    for score in scores:
+        groups.setdefault(score['job']['group'], []).append(score)
+    return {group: summarise(group_scores) for group, group_scores in groups.items()}
 
 
-def summarise(scores: list[dict]) -> dict:
-    groups: dict = {}
-    for s in scores:
-        job = s['job']
-        g = groups.setdefault(job['group'], {}).setdefault(job['case'], [])
-        g.append(s)
-    summary = {}
-    for group, cases in groups.items():
-        for case, all_flights in cases.items():
-            # statistics over the completed flights; the outcomes say how many that is
-            flights = [f for f in all_flights if f['outcome'] == 'completed'] or all_flights
-            outcomes = {}
-            for f in all_flights:
-                outcomes[f['outcome']] = outcomes.get(f['outcome'], 0) + 1
-            entry = {'n': len(flights), 'outcomes': outcomes, 'mse': {},
-                     'tracking_rmse_3d': _stats([np.sqrt(sum(f['tracking_rmse'][k] ** 2
-                                                             for k in 'xyz'))
-                                                 for f in flights if f['tracking_rmse']]),
-                     'control_tv': {u: _stats([f['control'][u]['total_variation']
-                                               for f in flights])
-                                    for u in ('U1', 'U2', 'U3', 'U4')}}
-            names = sorted(set.intersection(*[set(f['mse']) for f in flights]))
-            for name in names:
-                entry['mse'][name] = {st: _stats([f['mse'][name][st] for f in flights])
-                                      for st in STATES}
-            summary.setdefault(group, {})[case] = entry
-    return summary
+def _flights(group_summary: dict, case: str) -> dict:
+    """The case's flights entry of a group (a study group has one feedback observer)."""
+    (entry,) = group_summary['flights'][case].values()
+    return entry
 
 
-def markdown(summary: dict) -> str:
+def _outcomes(entry: dict) -> str:
+    return ', '.join(f'{n} {k}' for k, n in sorted(entry['outcomes'].items()) if n)
+
+
+def _mean(stat: dict | None, fmt: str) -> str:
+    return '–' if stat is None else format(stat['mean'], fmt)
+
+
+def _mean_sd(stat: dict | None, fmt: str, sd_fmt: str) -> str:
+    if stat is None:
+        return '–'
+    mean = format(stat['mean'], fmt)
+    return mean if stat['sd'] is None else f"{mean} ± {format(stat['sd'], sd_fmt)}"
+
+
+def markdown(summaries: dict) -> str:
     lines = []
-    main = summary.get(TABLE, {})
-    for case in sorted(main):
-        entry = main[case]
-        lines += [f'### Case {case}: MSE, mean ± sample spread over {entry["n"]} seeds '
-                  f'(paper Table 4 in brackets), EKF feeding the controller', '',
+    main = summaries.get(TABLE)
+    for case in (main['cases'] if main else ()):
+        mse = main['mse'].get(case, {})
+        lines += [f'### Case {case}: MSE, mean ± sample spread over '
+                  f'{_flights(main, case)["n"]} seeds (paper Table 4 in brackets), EKF '
+                  'feeding the controller', '',
                   '| state | ' + ' | '.join(COLUMNS + ['measurement']) + ' |',
                   '|---|' + '---|' * (len(COLUMNS) + 1)]
         for j, st in enumerate(STATES):
             cells = []
             for name in COLUMNS + ['measurement']:
-                mean, spread = entry['mse'][name][st]
                 paper = PAPER_TABLE_4.get(name, {}).get(case)
-                cells.append(f'{mean:.2e} ± {spread:.1e}' + (f' [{paper[j]:.2e}]' if paper else ''))
+                cells.append(_mean_sd((mse.get(name) or {}).get(st), '.2e', '.1e')
+                             + (f' [{paper[j]:.2e}]' if paper else ''))
             lines.append(f'| {st} | ' + ' | '.join(cells) + ' |')
         lines.append('')
     lines += ['### Tracking and control effort (mean ± spread over seeds)', '',
               '| flights | case | outcomes | tracking RMSE 3D (m) | TV U1 | TV U2 | TV U3 | TV U4 |',
               '|---|---|---|---|---|---|---|---|']
-    for group in sorted(summary):
+    for group in sorted(summaries):
         if group.startswith('ablation'):
             continue
-        for case, entry in sorted(summary[group].items()):
-            tv = entry['control_tv']
-            outcomes = ', '.join(f'{n} {k}' for k, n in sorted(entry['outcomes'].items()))
-            lines.append(f'| {group} | {case} | {outcomes} | '
-                         f'{entry["tracking_rmse_3d"][0]:.3f} ± {entry["tracking_rmse_3d"][1]:.3f} | '
-                         + ' | '.join(f'{tv[u][0]:.3g}' for u in ('U1', 'U2', 'U3', 'U4')) + ' |')
+        for case in summaries[group]['cases']:
+            entry = _flights(summaries[group], case)
+            tracking = (entry['tracking_rmse'] or {}).get('xyz')
+            tv = entry['control_total_variation'] or {}
+            lines.append(f'| {group} | {case} | {_outcomes(entry)} | '
+                         + _mean_sd(tracking, '.3f', '.3f') + ' | '
+                         + ' | '.join(_mean(tv.get(u), '.3g') for u in ('U1', 'U2', 'U3', 'U4'))
+                         + ' |')
     for title, group in (
-            ('Observer MSE (mean over completed flights), MLNN feeding the controller',
-             'MLNN feedback (default)'),
+            ('Observer MSE (mean over every flight, a diverged one up to its divergence), '
+             'MLNN feeding the controller', 'MLNN feedback (default)'),
             ('Observer MSE, the truth oracle feeding the controller', 'truth-oracle feedback'),
             ('Cases B and C with the controller on the case parameters (EKF feedback)',
              'controller on case parameters (EKF feedback)')):
         lines += ['', f'### {title}', '', '| case | observer | ' + ' | '.join(STATES) + ' |',
                   '|---|---|' + '---|' * 6]
-        for case, entry in sorted(summary.get(group, {}).items()):
+        summary = summaries.get(group)
+        for case in (summary['cases'] if summary else ()):
             for name in OBSERVERS + ['measurement']:
+                row = summary['mse'].get(case, {}).get(name) or {}
                 lines.append(f'| {case} | {name} | ' + ' | '.join(
-                    f'{entry["mse"][name][st][0]:.2e}' for st in STATES) + ' |')
+                    _mean(row.get(st), '.2e') for st in STATES) + ' |')
     lines += ['', '### MLNN ablations, case A (SMO feeding the controller, so every variant '
               'sees the same flight)', '',
               '| variant | outcomes | ' + ' | '.join(STATES) + ' |', '|---|---|' + '---|' * 6]
     for label in ABLATIONS:
-        source = summary.get(f'ablation: {label}', {}).get('A')
-        if source is None:
+        summary = summaries.get(f'ablation: {label}')
+        if summary is None or 'A' not in summary['cases']:
             continue
-        outcomes = ', '.join(f'{n} {k}' for k, n in sorted(source['outcomes'].items()))
-        lines.append(f'| {label} | {outcomes} | ' + ' | '.join(
-            f'{source["mse"]["mlnn"][st][0]:.2e}' for st in STATES) + ' |')
+        row = summary['mse'].get('A', {}).get('mlnn') or {}
+        lines.append(f'| {label} | {_outcomes(_flights(summary, "A"))} | ' + ' | '.join(
+            _mean(row.get(st), '.2e') for st in STATES) + ' |')
     return '\n'.join(lines) + '\n'
 
 
-def _seeds(text: str) -> list[int]:
-    if '-' in text:
-        a, b = text.split('-')
-        return list(range(int(a), int(b) + 1))
-    return [int(s) for s in text.split(',')]
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m quad_bringup.evaluate.study', description=__doc__)
-    parser.add_argument('--out', default='study')
-    parser.add_argument('--seeds', default='1-5')
-    parser.add_argument('--duration', type=float, default=100.0)
-    parser.add_argument('--workers', type=int, default=2)
-    args = parser.parse_args(argv)
-    seeds = _seeds(args.seeds)
-    todo = jobs(seeds, args.duration)
-    out = Path(args.out)
+def run_study(seeds: list[int], duration_s: float, out, workers: int,
+              scheduler: str | None = None, bag: bool = False,
+              show_progress: bool = True) -> dict:
+    """Flies the study (`jobs`) on the sweep's engine, writes OUT/flights/<name>/ (one run
+    folder per flight), OUT/study.json and OUT/study.md; returns study.json's content."""
+    out = Path(out)
+    planned = jobs(seeds, duration_s)
+    todo = {run_folder_name(job): job for job in planned}
+    if len(todo) != len(planned):      # pragma: no cover - the groups' names are distinct
+        raise ValueError('two of the study\'s flights would share a run folder')
+    tasks = [{'name': name, 'config': flight_config(job), 'engine': 'inprocess', 'bag': bag,
+              'shared_dir': None} for name, job in todo.items()]
     out.mkdir(parents=True, exist_ok=True)
-    scores = []
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        for i, score in enumerate(pool.map(flight_score, todo), start=1):
-            scores.append(score)
-            print(f'\rstudy: {i}/{len(todo)} flights', end='', file=sys.stderr, flush=True)
-    print(file=sys.stderr)
-    summary = summarise(scores)
-    (out / 'study.json').write_text(json.dumps({'flights': scores, 'summary': summary},
-                                               indent=1, sort_keys=True) + '\n')
-    (out / 'study.md').write_text(markdown(summary))
-    print(markdown(summary))
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    sweep = run_sweep(tasks, out / 'flights', scheduler, workers,
+                      show_progress=show_progress, label='quad study')
+    flown = {r['name']: r['score'] for r in sweep['results']}
+    named = [(name, dict(flown[name], job=job)) for name, job in todo.items() if name in flown]
+    scores = [score for _, score in named]                  # in the order of `jobs`
+    summaries = summaries_by_group([dict(score, bag=name) for name, score in named])
+    study = {'flights': scores, 'summary': summaries, 'failures': sweep['failures']}
+    (out / 'study.json').write_text(json.dumps(study, indent=1, sort_keys=True) + '\n')
+    (out / 'study.md').write_text(markdown(summaries))
+    return study

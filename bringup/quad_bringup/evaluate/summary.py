@@ -10,6 +10,14 @@ Plain functions on the score dicts of :func:`quad_bringup.evaluate.score.score_b
 Each statistic is ``{'mean', 'sd', 'min', 'max', 'n'}`` over the bags of the group: ``sd``
 is the sample standard deviation (ddof = 1), ``None`` when n = 1. The case is the score's
 ``case`` (from the bag's stored configuration); a bag without one is grouped under ``'?'``.
+
+Which flights count: every scored flight, whatever its outcome, with the outcomes
+(completed, diverged, aborted) counted beside; a diverged or aborted flight's MSE is over
+the steps it flew. An estimator comparison over seeds must not choose its sample by the
+result: dropping the flights that diverged would drop them because of what the feedback
+observer did, and a cell's n and seeds would then differ from row to row. So the seeds
+flown are the seeds averaged, and the outcome counts say how many of them are cut short.
+This one rule serves `quad score` over many bags, `quad sweep` and `quad study`.
 """
 from __future__ import annotations
 
@@ -70,11 +78,13 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
     ``states``, ``window`` (the common --window or None), ``runs`` (one line per scored
     bag), ``mse[case][observer]`` = {seeds, n, x..psi: stats, samples: stats of the
     per-bag sample counts}, ``flights[case][feedback]`` = {seeds, n, outcomes,
-    tracking_rmse: {seeds, x, y, z, psi: stats} or None, control_total_variation: {seeds,
+    tracking_rmse: {seeds, x, y, z, psi: stats, xyz: stats of each flight's position
+    RMSE sqrt(x^2 + y^2 + z^2)} or None, control_total_variation: {seeds,
     U1..U4: stats} or None}, ``outcomes[case]``, ``duplicate_seeds`` (a (case, seed)
     scored more than once), ``warnings`` ({bag, case, seed, problem}), ``unscored``
     ({bag, reason, scored: False}); ``mixed_windows`` when the bags used different windows.
-    Every bag counts whatever its outcome (the outcomes are counted beside)."""
+    Every bag counts whatever its outcome (the outcomes are counted beside; the module
+    docstring says why)."""
     mse_values: dict[str, dict[str, dict]] = {}       # case -> observer -> {seeds, rows}
     flight_values: dict[str, dict[str, dict]] = {}    # case -> feedback -> {...}
     observers: list[str] = []
@@ -139,7 +149,9 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
             if f['tracking']:
                 entry['tracking_rmse'] = {
                     'seeds': _sorted_seeds(f['tracking_seeds']),
-                    **{k: stats([t[k] for t in f['tracking']]) for k in TRACKING_KEYS}}
+                    **{k: stats([t[k] for t in f['tracking']]) for k in TRACKING_KEYS},
+                    'xyz': stats([math.sqrt(t['x'] ** 2 + t['y'] ** 2 + t['z'] ** 2)
+                                  for t in f['tracking']])}
             if f['control']:
                 entry['control_total_variation'] = {
                     'seeds': _sorted_seeds(f['control_seeds']),

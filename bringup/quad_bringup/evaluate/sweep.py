@@ -8,6 +8,11 @@ the same bag format). By default a LocalCluster on this machine (scheduler and w
 existing cluster. Workers fly into a private temporary folder and return the run folder's
 files, which the client writes to `OUT/<case>-<seed>-<feedback>/`; with `--shared-out` the
 workers write there directly (OUT must then be a path every worker sees).
+
+`--no-bag` (in-process engine only; the study's default): each flight is scored from its
+messages as the engine sends them (`score.FlightData.receiving`), the score its bag would
+get, and no bag is written or shipped (a 100 s all-observer bag is about 116 MB); the run
+folder keeps score.json, table.md and the configuration.
 """
 from __future__ import annotations
 
@@ -18,20 +23,33 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 from ..config import ConfigError, resolve, to_parameter_file
+
+
+ENGINES = ('graph', 'inprocess')
+
+
+def _check_engine(engine: str, bag: bool) -> None:
+    if engine not in ENGINES:
+        raise ConfigError(f'--engine must be graph or inprocess, got {engine!r}')
+    if not bag and engine != 'inprocess':
+        raise ConfigError('--no-bag needs --engine inprocess (the graph records its bag)')
 
 
 def run_folder_name(case: str, seed: int, feedback: str) -> str:
     return f'{case}-{seed}-{feedback}'
 
 
-def fly_run(cfg: dict, out_dir, engine: str) -> dict:
-    """One flight into a run folder (the layout of `quad fly`); returns its score."""
+def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
+    """One flight into a run folder (the layout of `quad fly`); returns its score.
+    bag=False (in-process engine only): scored from the flight's messages, no bag."""
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()):
         raise FileExistsError(f'{out_dir} exists already: choose a new --out')
+    _check_engine(engine, bag)
     if engine == 'graph':
         # Its own process: the launcher's signal handling and its children's parent-death
         # signal need a main thread (a Dask task runs in a worker thread).
@@ -44,19 +62,22 @@ def fly_run(cfg: dict, out_dir, engine: str) -> dict:
         config_file.unlink()
         if proc.returncode not in (0, 3, 4) or not (out_dir / 'score.json').exists():
             raise RuntimeError(f'flight exited {proc.returncode}: {proc.stderr[-2000:]}')
-    elif engine == 'inprocess':
+    else:
         from ..engine.inprocess import fly
         from ..runinfo import run_metadata
-        from .score import write_run_scores
+        from .score import FlightData, score_received, write_run_scores, write_score_files
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / 'config.json').write_text(json.dumps(cfg, indent=1, sort_keys=True))
         (out_dir / 'config.yaml').write_text(to_parameter_file(cfg))
         (out_dir / 'run_metadata.json').write_text(
             json.dumps(run_metadata(cfg), indent=1, sort_keys=True))
-        fly(copy.deepcopy(cfg), out_dir / 'flight')
-        write_run_scores(out_dir, out_dir / 'flight')
-    else:
-        raise ConfigError(f'--engine must be graph or inprocess, got {engine!r}')
+        if bag:
+            fly(copy.deepcopy(cfg), out_dir / 'flight')
+            write_run_scores(out_dir, out_dir / 'flight')
+        else:
+            received = FlightData.receiving(cfg)
+            fly(copy.deepcopy(cfg), on_message=received.add_message)
+            write_score_files(out_dir, score_received(received))
     return json.loads((out_dir / 'score.json').read_text())
 
 
@@ -66,40 +87,54 @@ def sweep_task(job: dict) -> dict:
     start = time.perf_counter()
     if job.get('shared_dir'):
         target = Path(job['shared_dir']) / job['name']
-        score = fly_run(cfg, target, job['engine'])
+        score = fly_run(cfg, target, job['engine'], job.get('bag', True))
         files = None
     else:
         with tempfile.TemporaryDirectory(prefix='quad-sweep-') as tmp:
             target = Path(tmp) / job['name']
-            score = fly_run(cfg, target, job['engine'])
+            score = fly_run(cfg, target, job['engine'], job.get('bag', True))
             files = {str(p.relative_to(target)): p.read_bytes()
                      for p in sorted(target.rglob('*')) if p.is_file()}
     return {'name': job['name'], 'score': score, 'files': files,
             'wall_s': time.perf_counter() - start, 'sim_s': score['steps'] / cfg['run']['rate_hz']}
 
 
-def _seeds(text: str) -> list[int]:
+def parse_seeds(text: str) -> list[int]:
+    """`--seeds` of `quad sweep` and `quad study`: comma-separated seeds and inclusive
+    ranges, e.g. '1-5', '1,3,5', '1-3,7' -> [1, 2, 3, 7]; ConfigError (saying what is
+    wrong) for anything else: not a whole number, a range from high to low, a seed twice,
+    no seed at all."""
     seeds = []
-    try:
-        for part in str(text).split(','):
-            if '-' in part:
-                a, b = part.split('-', 1)
-                seeds.extend(range(int(a), int(b) + 1))
-            elif part.strip():
-                seeds.append(int(part))
-    except ValueError:
-        raise ConfigError(f'--seeds expects e.g. 1-20 or 1,3,5, got {text!r}') from None
+    for part in str(text).split(','):
+        part = part.strip()
+        if not part:
+            continue
+        first, dash, last = part.partition('-')
+        try:
+            low = int(first)
+            high = int(last) if dash else low
+        except ValueError:
+            raise ConfigError(f'--seeds expects e.g. 1-20 or 1,3,5, got {text!r} '
+                              f'({part!r} is neither a seed nor a range a-b)') from None
+        if high < low:
+            raise ConfigError(f'--seeds: range {part!r} runs from high to low in {text!r}')
+        seeds.extend(range(low, high + 1))
     if not seeds:
         raise ConfigError(f'--seeds: no seeds in {text!r}')
+    repeated = sorted(s for s, n in Counter(seeds).items() if n > 1)
+    if repeated:
+        raise ConfigError(f'--seeds: {", ".join(map(str, repeated))} given twice in {text!r}')
     return seeds
 
 
 def make_jobs(args, base_sets) -> list[dict]:
+    bag = not getattr(args, 'no_bag', False)
+    _check_engine(args.engine, bag)
     jobs = []
     cases = [c.strip() for c in args.cases.split(',') if c.strip()]
     feedbacks = [f.strip() for f in args.feedback.split(',') if f.strip()]
     for case in cases:
-        for seed in _seeds(args.seeds):
+        for seed in parse_seeds(args.seeds):
             for feedback in feedbacks:
                 sets = list(base_sets) + [f'controller.feedback={feedback}']
                 if feedback == 'truth':
@@ -107,14 +142,18 @@ def make_jobs(args, base_sets) -> list[dict]:
                 cfg = resolve(args.config, sets, case=case, seed=seed,
                               duration_s=args.duration)
                 jobs.append({'name': run_folder_name(case, seed, feedback), 'config': cfg,
-                             'engine': args.engine,
+                             'engine': args.engine, 'bag': bag,
                              'shared_dir': str(Path(args.out).resolve()) if args.shared_out
                              else None})
     return jobs
 
 
 def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
-              show_progress: bool = True) -> dict:
+              show_progress: bool = True, label: str = 'quad sweep') -> dict:
+    """Flies the jobs ({name, config, engine, bag, shared_dir}: one flight each) as Dask
+    tasks (a LocalCluster on 127.0.0.1 unless `scheduler`), writes each run folder to
+    OUT/<name>/; returns {results (by name), failures, wall_s, sim_s}. A failed flight is
+    a failure entry, never the end of the others."""
     from distributed import Client, LocalCluster, as_completed
     out.mkdir(parents=True, exist_ok=True)
     cluster = None
@@ -148,7 +187,7 @@ def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
                 result.pop('files')
                 results.append(result)
             if show_progress:
-                print(f'\rquad sweep: {i}/{len(jobs)} flights, {len(failures)} failed, '
+                print(f'\r{label}: {i}/{len(jobs)} flights, {len(failures)} failed, '
                       f'{time.perf_counter() - started:.0f} s', end='', file=sys.stderr,
                       flush=True)
         if show_progress:

@@ -112,7 +112,7 @@ def node_commands(cfg: dict, config_path: Path, bag_dir: Path, metadata_path: Pa
 
 
 def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True) -> RunResult:
-    """Fly one configuration as the node graph; leaves the run folder (README.md "Command line")."""
+    """Fly one configuration as the node graph; leaves the run folder (docs/protocol.md "Run folder")."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions

@@ -16,6 +16,7 @@ from std_msgs.msg import String
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
 from quad_msgs_py.quadnode import node_main
+from quad_plant.barrier import CONTROLLER
 from quad_plant.node import PlantNode
 
 from .bag import open_bag
@@ -49,7 +50,7 @@ class PlayerNode(PlantNode):
         if self.n_steps == 0:
             raise ValueError(f"{config['run']['replay_source']}: no step has every played topic "
                              f'({", ".join(PLAYED)})')
-        self.controller_in_barrier = False
+        self.barrier.drop(CONTROLLER)
         self.destroy_subscription(self.rotor_cmd_subscription)   # the player plays commands
         self.created = time.monotonic()        # the start-up timeout counts from here
         self.raw_publishers = {T.MEASUREMENT: self.pub_measurement, T.TRUTH: self.pub_truth,
@@ -74,10 +75,10 @@ class PlayerNode(PlantNode):
         self._last_stamp_ns = stamp
         for topic in PLAYED:
             self.raw_publishers[topic].publish(self.series[topic][k])
-        self.wait_started = time.monotonic()
+        self.barrier.published(k)
         if k % int(round(self.rate_hz)) == 0:
-            self.health(stamp, {'step': k, 'timeouts': self.timeouts,
-                                'waiting_for': len(self.waiting_for)})
+            self.health(stamp, {'step': k, 'timeouts': self.barrier.timeouts,
+                                'waiting_for': len(self.barrier.observers)})
 
 
 def main(argv=None):

@@ -1,4 +1,4 @@
-"""The recorder node: every topic of the README.md "Topics" table into a rosbag2 MCAP bag, losslessly.
+"""The recorder node: every topic of the docs/protocol.md "Topics" table into a rosbag2 MCAP bag, losslessly.
 
 Raw (serialized) subscriptions: messages go to the bag without being deserialized; the
 log time of each message is its header stamp (sim time), so a bag is the same run after
@@ -8,17 +8,14 @@ the plant never runs more than `run.recorder_window_steps` ahead of it.
 It finishes the bag and exits once the plant's /quad/sync/end has been received and every
 per-step topic has reached the last step (or, for a topic whose publisher died, after
 `run.timeout_s` without new messages); SIGINT/SIGTERM also finish the bag.
-A per-step topic silent for `run.timeout_s` (wall) while others advance (its publisher died
-or stalls) no longer holds the progress back; it counts again as soon as it speaks. Until
-a topic's first message (at step 0, or from an observer's join step) the limit is
-`run.startup_timeout_s`: a first delivery is start-up, as in the plant's barrier.
+The progress rule (a silent topic stops holding it back; a first delivery is start-up) is
+quad_bringup.record.progress.RecordingProgress; this node feeds it and publishes.
 Observers started in flight (quad_msgs_py.membership): the recorder adds the topic to the
 bag on the launcher's `add`, before the observer exists, counts it from its join step k0 and
 stops counting it when it has left.
 """
 from __future__ import annotations
 
-import json
 import time
 
 from rclpy.serialization import serialize_message
@@ -31,7 +28,9 @@ from quad_msgs_py import topics as T
 from quad_msgs_py.qos import offered_qos_yaml, qos_for
 from quad_msgs_py.quadnode import QuadNode, load_run_config, node_main
 
+from ..runinfo import quad_run_record
 from .bag import BagWriter
+from .progress import RecordingProgress
 
 PROGRESS_EVERY_STEPS = 10
 
@@ -48,19 +47,15 @@ class RecorderNode(QuadNode):
     def __init__(self, config: dict, bag_dir: str, run_metadata: dict):
         super().__init__('recorder', config)
         self.writer = BagWriter(bag_dir, flush_interval_ns=flush_interval_ns(config))
-        self.writer.add_metadata('quad_run', {'config': json.dumps(run_metadata, sort_keys=True)})
+        self.writer.add_metadata('quad_run', quad_run_record(run_metadata))
         self.timeout_s = float(config['run']['timeout_s'])
-        self.startup_timeout_s = float(config['run']['startup_timeout_s'])
         # Stamps beyond the flight's last step (or negative) cannot be a step of this run.
         run = config['run']
         self.last_stamp_ns = C.stamp_ns(int(round(float(run['duration_s']) * self.rate_hz)),
                                         self.rate_hz)
-        self.last_step = {t: -1 for t, _ in T.per_step_topics(self.observer_names)}
-        self.last_heard = {t: time.monotonic() for t in self.last_step}   # wall, per topic
-        self.behind_since: dict[str, float] = {}   # wall time a topic was first seen behind
-        self.last_check = time.monotonic()
-        self.silent: set[str] = set()          # per-step topics progress no longer waits for
-        self.first_pending = set(self.last_step)   # per-step topics not heard from yet
+        self.steps = RecordingProgress([t for t, _ in T.per_step_topics(self.observer_names)],
+                                       run['timeout_s'], run['startup_timeout_s'],
+                                       time.monotonic())
         self.recorded: set[str] = set()
         for topic, type_name in T.recorded_topics(self.observer_names):
             self.record(topic, type_name)
@@ -89,15 +84,10 @@ class RecorderNode(QuadNode):
 
     def on_joined(self, change: dict):
         topic = T.estimate_topic(change['name'])
-        if change['action'] == M.JOINED:     # complete up to k0 - 1: it owes nothing earlier
-            self.last_step[topic] = max(self.last_step.get(topic, -1), change['step'] - 1)
-            self.last_heard[topic] = time.monotonic()
-            if self.last_step[topic] < change['step']:
-                self.first_pending.add(topic)
+        if change['action'] == M.JOINED:
+            self.steps.joined(topic, change['step'], time.monotonic())
         else:
-            self.last_step.pop(topic, None)
-            self.silent.discard(topic)
-            self.first_pending.discard(topic)
+            self.steps.left(topic)
         self.update_progress()
 
     def on_message(self, topic: str, data: bytes):
@@ -106,7 +96,7 @@ class RecorderNode(QuadNode):
             # std_msgs/String has no stamp: the controller names a new feedback observer
             # just before it computes step k, after publishing control k-1, so the message
             # is logged at t_k, the step it takes effect (k = 0 for the first).
-            stamp = C.stamp_ns(self.last_step.get(T.CONTROL, -1) + 1, self.rate_hz)
+            stamp = C.stamp_ns(self.steps.step_of(T.CONTROL) + 1, self.rate_hz)
         else:
             try:
                 stamp = C.raw_stamp_ns(data)
@@ -122,40 +112,18 @@ class RecorderNode(QuadNode):
         if stamp > self.latest_stamp:
             self.latest_stamp = stamp
         self.writer.write(topic, data, stamp, stamp)
-        if topic in self.last_step:
-            self.last_heard[topic] = now
-            if topic in self.silent:
-                self.silent.discard(topic)
-                self.get_logger().info(f'{topic} speaks again: progress waits for it')
+        if self.steps.counts(topic):
             k = self.step_of(stamp)
-            if k > self.last_step[topic]:
-                self.last_step[topic] = k
-                self.first_pending.discard(topic)
-                if k > self.progress + PROGRESS_EVERY_STEPS - 1 or self.end_info:
-                    self.update_progress()
+            spoke_again, advanced = self.steps.heard(topic, k, now)
+            if spoke_again:
+                self.get_logger().info(f'{topic} speaks again: progress waits for it')
+            if advanced and (k > self.progress + PROGRESS_EVERY_STEPS - 1 or self.end_info):
+                self.update_progress()
 
     def check_silent(self):
-        """A per-step topic silent for timeout_s while another advanced past it stops
-        holding the progress back (its publisher died or stalls; the plant drops it too).
-        Silence counts from when it fell behind: a topic that waited with the others (before
-        step 0, or while the plant waited for a third node) is not silent."""
-        now = time.monotonic()
-        if now - self.last_check > self.timeout_s / 2:
-            # the recorder itself did not run (stopped, starved of CPU): what it did not
-            # hear meanwhile is not the publishers' silence
-            self.behind_since = dict.fromkeys(self.behind_since, now)
-        self.last_check = now
-        ahead = max(self.last_step.values(), default=-1)
-        for topic, k in self.last_step.items():
-            if k >= ahead:
-                self.behind_since.pop(topic, None)
-                continue
-            behind = self.behind_since.setdefault(topic, now)
-            limit = self.startup_timeout_s if topic in self.first_pending else self.timeout_s
-            if topic not in self.silent and now - max(behind, self.last_heard[topic]) > limit:
-                self.silent.add(topic)
-                self.event('timeout', f'recorder: {topic} silent for {limit} s at '
-                           f'step {k}; progress no longer waits for it')
+        for topic, limit, k in self.steps.check_silent(time.monotonic()):
+            self.event('timeout', f'recorder: {topic} silent for {limit} s at '
+                       f'step {k}; progress no longer waits for it')
 
     def event(self, kind: str, detail: str, stamp_ns: int | None = None):
         """The recorder has no /diagnostics publisher (graph plan): its own events go into
@@ -168,8 +136,7 @@ class RecorderNode(QuadNode):
             self.writer.write(T.DIAGNOSTICS, serialize_message(array), stamp, stamp)
 
     def update_progress(self):
-        counted = [k for t, k in self.last_step.items() if t not in self.silent]
-        self.progress = min(counted, default=max(self.last_step.values(), default=-1))
+        self.progress = self.steps.progress()
         if self.progress > self.published_progress:
             self.published_progress = self.progress
             self.pub_progress.publish(Int64(data=self.progress))
@@ -189,8 +156,7 @@ class RecorderNode(QuadNode):
         self.check_silent()
         self.update_progress()
         if self.end_info and time.monotonic() - self.last_message_wall > self.timeout_s:
-            lagging = [t for t, k in self.last_step.items()
-                       if k < self.end_info.get('last_step', -1)]
+            lagging = self.steps.lagging(self.end_info.get('last_step', -1))
             if lagging:
                 self.event('timeout', f'recorder: topics stopped before the last step: {lagging}')
             self.finish()

@@ -1,0 +1,17 @@
+"""`quad bench`: benchmarks as ratios against anchors; --faults: the fault latencies
+(docs/protocol.md "Command line"; the benchmarks: quad_bringup.evaluate.bench)."""
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    bench = sub.add_parser('bench', help='performance benchmarks (ratios to anchors)')
+    bench.add_argument('--duration', type=float, default=10.0, help='sim seconds per graph run')
+    bench.add_argument('--quick', action='store_true', help='shorter runs (smoke test)')
+    bench.add_argument('--faults', action='store_true',
+                       help='only the fault latencies (fallback, lockstep timeout)')
+    bench.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..evaluate.bench import main as bench_main
+    return bench_main(args)

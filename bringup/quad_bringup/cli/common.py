@@ -1,0 +1,89 @@
+"""What several verbs of `quad` share: the configuration options and the configuration they
+resolve to, the default run folder, the exit codes of a flight's outcome, and the live run a
+runtime change is sent to (docs/protocol.md "Command line")."""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from pathlib import Path
+
+from ..config import ConfigError, resolve
+
+EXIT_OUTCOME = {'completed': 0, 'diverged': 3, 'aborted': 4}
+
+
+def add_config_options(parser, case: bool = True) -> None:
+    """--case (unless case=False), --config and --set, as every configuring verb takes them."""
+    if case:
+        parser.add_argument('--case', help='parameter case of the plant (A, B, C)')
+    parser.add_argument('--config', help='named configuration or YAML file (overlay on default)')
+    parser.add_argument('--set', action='append', metavar='KEY=VALUE',
+                        help='set one configuration key, e.g. plant.actuator.delay_s=0.25')
+
+
+def config_from_args(args, pin_weights: bool = True) -> dict:
+    """The resolved configuration of the verb's options (those it has; others are absent)."""
+    sets = list(args.set or [])
+    if getattr(args, 'no_wind', False):
+        sets.append('plant.wind.enabled=false')
+    if getattr(args, 'no_noise', False):
+        sets.append('plant.noise.enabled=false')
+    if getattr(args, 'feedback', None):
+        sets.append(f'controller.feedback={args.feedback}')
+        if args.feedback == 'truth':
+            sets.append('run.truth_oracle=true')
+    overrides = dict(case=getattr(args, 'case', None), seed=getattr(args, 'seed', None),
+                     duration_s=getattr(args, 'duration', None), rate_hz=getattr(args, 'rate', None))
+    if getattr(args, 'observers', None):
+        names = [n.strip() for n in args.observers.split(',') if n.strip()]
+        overrides['observers'] = [n for n in names if n != 'truth']
+        if 'truth' in names:
+            sets.append('run.truth_oracle=true')
+    if getattr(args, 'realtime', False):
+        overrides['mode'] = 'realtime'
+    return resolve(args.config, sets, pin_weights=pin_weights, **overrides)
+
+
+def default_run_folder() -> Path:
+    """runs/<timestamp>, the run folder of `quad fly` and `quad replay` without --out."""
+    return Path('runs') / _dt.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
+
+
+def live_run(run_dir) -> Path:
+    """--run DIR, or the newest run folder under runs/ whose graph is live."""
+    if run_dir:
+        folder = Path(run_dir)
+        if not (folder / 'graph.json').is_file():
+            raise ConfigError(f'--run {folder}: no graph.json (not a run folder)')
+        return folder
+    candidates = sorted(Path('runs').glob('*/graph.json'), key=lambda p: p.stat().st_mtime,
+                        reverse=True)
+    for graph in candidates:
+        try:
+            if json.loads(graph.read_text()).get('live'):
+                return graph.parent
+        except (OSError, ValueError):
+            continue
+    raise ConfigError('no live run under runs/: give --run DIR')
+
+
+def live_graph(run_dir) -> dict:
+    """The graph.json of the live run (see live_run); RemoteError if it is no longer live."""
+    from ..launch.session import RemoteError
+    folder = live_run(run_dir)
+    graph = json.loads((folder / 'graph.json').read_text())
+    if not graph.get('live'):
+        raise RemoteError(f'the run in {folder} is not live')
+    return graph
+
+
+def ask_graph(graph: dict, node_name: str, parameter: str, value: str, then=None):
+    """Set a string parameter of a node of the live graph through its parameter service;
+    RemoteError with the node's reason if refused. then(session): runs after an accepted
+    request, in the same DDS session (e.g. to wait for what the graph reports)."""
+    from ..launch.session import GraphSession, RemoteError
+    with GraphSession(graph['domain_id'], graph.get('run_id', 'cli'), 'quad_cli') as session:
+        result = session.set_parameter(node_name, parameter, value)
+        if not result.successful:
+            raise RemoteError(f'refused: {result.reason}')
+        return then(session) if then is not None else None
