@@ -255,14 +255,26 @@ def euler_to_quaternion(phi, theta, psi):
     return _quat(phi, theta, psi)
 
 
+# The pure-arithmetic pieces below (_quat_norm2, _r_of_quat, _euler_rates, _world_velocity)
+# take Python floats or numpy float64 arrays alike: wire.decode_many evaluates the same
+# expressions elementwise (IEEE-exact +, -, *, /), so there is one source of the math.
+def _quat_norm2(x, y, z, w):
+    return x * x + y * y + z * z + w * w
+
+
 def _quat_to_r(x, y, z, w, what):
     """Rotation matrix entries (row-major tuple of 9) of a quaternion, normalised."""
-    n2 = x * x + y * y + z * z + w * w
+    n2 = _quat_norm2(x, y, z, w)
     if not _isfinite(n2):
         _bad_values((x, y, z, w), what)
         raise MessageError(f'{what}: quaternion norm overflows')
     if n2 < 1e-20:
         raise MessageError(f'{what}: quaternion ({x}, {y}, {z}, {w}) has (near) zero norm')
+    return _r_of_quat(x, y, z, w, n2)
+
+
+def _r_of_quat(x, y, z, w, n2):
+    """Rotation matrix entries of a quaternion of squared norm n2 (checked by the caller)."""
     s = 2.0 / n2
     xx, yy, zz = s * x * x, s * y * y, s * z * z
     xy, xz, yz = s * x * y, s * x * z, s * y * z
@@ -326,14 +338,47 @@ def _body_to_euler(cf, sf, ct, st, p, q, r):
     if -GIMBAL_EPS < ct < GIMBAL_EPS:
         raise MessageError(f'Euler rates undefined at the gimbal singularity: cos(theta) = {ct:g} '
                            '(|theta| = 90 deg)')
+    return _euler_rates(cf, sf, ct, st, p, q, r)
+
+
+def _euler_rates(cf, sf, ct, st, p, q, r):
+    """(phidot, thetadot, psidot) of body rates; ct checked by the caller."""
     a = (q * sf + r * cf) / ct
     return p + a * st, q * cf - r * sf, a
+
+
+def _world_velocity(r, u, v, w):
+    """R (u, v, w): world velocity of a body velocity, R the row-major 9 entries."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    return (r00 * u + r01 * v + r02 * w,
+            r10 * u + r11 * v + r12 * w,
+            r20 * u + r21 * v + r22 * w)
 
 
 # --- state <-> Odometry ------------------------------------------------------------------
 def state_to_odometry(x12, stamp_ns: int, child_frame: str = BODY_FRAME) -> Odometry:
     """nav_msgs/Odometry of a paper-order state: pose in 'odom', twist in ``child_frame``
     (body velocity R^T v_world and body rates p, q, r); covariances zero."""
+    (x, y, z, qx, qy, qz, qw, lx, ly, lz, ax, ay, az) = _odometry_values(x12)
+    msg = Odometry()
+    _set_stamp(msg.header, stamp_ns, WORLD_FRAME)
+    msg.child_frame_id = child_frame
+    pose = msg.pose.pose
+    pos = pose.position
+    pos.x, pos.y, pos.z = x, y, z
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    twist = msg.twist.twist
+    lin = twist.linear
+    lin.x, lin.y, lin.z = lx, ly, lz
+    ang = twist.angular
+    ang.x, ang.y, ang.z = ax, ay, az
+    return msg
+
+
+def _odometry_values(x12):
+    """(position xyz, quaternion xyzw, twist linear xyz, twist angular xyz) of a state: the
+    13 Odometry fields state_to_odometry (and wire.encode_odometry) write."""
     (x, vx, y, vy, z, vz, phi, dphi, theta, dtheta, psi, dpsi) = _floats(x12, 12, 'state x12')
     qx, qy, qz, qw = _quat(phi, theta, psi)
     # The twist is computed from the rotation of the quaternion exactly as stored (R from
@@ -348,24 +393,14 @@ def state_to_odometry(x12, stamp_ns: int, child_frame: str = BODY_FRAME) -> Odom
         phi, theta, _ = _r_to_euler(r00, r10, r20, r21, r22)
     cf, sf = _cos(phi), _sin(phi)
     ct, st = _cos(theta), _sin(theta)
-    msg = Odometry()
-    _set_stamp(msg.header, stamp_ns, WORLD_FRAME)
-    msg.child_frame_id = child_frame
-    pose = msg.pose.pose
-    pos = pose.position
-    pos.x, pos.y, pos.z = x, y, z
-    o = pose.orientation
-    o.x, o.y, o.z, o.w = qx, qy, qz, qw
-    twist = msg.twist.twist
-    lin = twist.linear          # R^T v_world: rows of R^T are the columns of R
-    lin.x = r00 * vx + r10 * vy + r20 * vz
-    lin.y = r01 * vx + r11 * vy + r21 * vz
-    lin.z = r02 * vx + r12 * vy + r22 * vz
-    ang = twist.angular
-    ang.x = dphi - dpsi * st
-    ang.y = dtheta * cf + dpsi * ct * sf
-    ang.z = dpsi * ct * cf - dtheta * sf
-    return msg
+    return (x, y, z, qx, qy, qz, qw,
+            # R^T v_world: rows of R^T are the columns of R
+            r00 * vx + r10 * vy + r20 * vz,
+            r01 * vx + r11 * vy + r21 * vz,
+            r02 * vx + r12 * vy + r22 * vz,
+            dphi - dpsi * st,
+            dtheta * cf + dpsi * ct * sf,
+            dpsi * ct * cf - dtheta * sf)
 
 
 def odometry_to_state(msg) -> np.ndarray:
@@ -380,20 +415,23 @@ def odometry_to_state(msg) -> np.ndarray:
         vals = (p.x, p.y, p.z, o.x, o.y, o.z, o.w, lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
     except AttributeError:
         raise MessageError(f'expected nav_msgs/msg/Odometry, got {type(msg).__name__}') from None
+    return _state_of_odometry_values(vals)
+
+
+def _state_of_odometry_values(vals):
+    """odometry_to_state of the 13 Odometry fields (position, orientation, twist.linear,
+    twist.angular) as a tuple of floats."""
     s = sum(vals)
     if not _isfinite(s):
         _bad_values(vals, 'Odometry [position, orientation, twist.linear, twist.angular]')
     x, y, z, qx, qy, qz, qw, u, v, w, pr, qr, rr = vals
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_to_r(qx, qy, qz, qw,
-                                                             'Odometry orientation')
-    phi, theta, psi = _r_to_euler(r00, r10, r20, r21, r22)
+    r = _quat_to_r(qx, qy, qz, qw, 'Odometry orientation')
+    phi, theta, psi = _r_to_euler(r[0], r[3], r[6], r[7], r[8])
     cf, sf = _cos(phi), _sin(phi)
     ct, st = _cos(theta), _sin(theta)
     dphi, dtheta, dpsi = _body_to_euler(cf, sf, ct, st, pr, qr, rr)
-    return np.array((x, r00 * u + r01 * v + r02 * w,
-                     y, r10 * u + r11 * v + r12 * w,
-                     z, r20 * u + r21 * v + r22 * w,
-                     phi, dphi, theta, dtheta, psi, dpsi))
+    vx, vy, vz = _world_velocity(r, u, v, w)
+    return np.array((x, vx, y, vy, z, vz, phi, dphi, theta, dtheta, psi, dpsi))
 
 
 # --- measurement -------------------------------------------------------------------------
@@ -403,20 +441,26 @@ def measurement_to_msg(y6, stamp_ns: int, variances6) -> PoseWithCovarianceStamp
     Covariance: 6x6 row-major diagonal with the position variances and, for the rotation
     block, the Euler-angle noise variances (phi, theta, psi) as an approximation of the
     rotation-vector covariance ROS defines there (exact for small angles)."""
-    x, y, z, phi, theta, psi = _floats(y6, 6, 'measurement y6')
-    var = _floats(variances6, 6, 'measurement variances6')
-    for i, v in enumerate(var):
-        if v < 0.0:
-            raise MessageError(f'measurement variances6: element {i} is negative ({v})')
+    (x, y, z, qx, qy, qz, qw), var = _measurement_values(y6, variances6)
     msg = PoseWithCovarianceStamped()
     _set_stamp(msg.header, stamp_ns, WORLD_FRAME)
     pose = msg.pose.pose
     pos = pose.position
     pos.x, pos.y, pos.z = x, y, z
     o = pose.orientation
-    o.x, o.y, o.z, o.w = _quat(phi, theta, psi)
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
     msg.pose.covariance[0::7] = var
     return msg
+
+
+def _measurement_values(y6, variances6):
+    """((position xyz, quaternion xyzw), the 6 variances) measurement_to_msg writes."""
+    x, y, z, phi, theta, psi = _floats(y6, 6, 'measurement y6')
+    var = _floats(variances6, 6, 'measurement variances6')
+    for i, v in enumerate(var):
+        if v < 0.0:
+            raise MessageError(f'measurement variances6: element {i} is negative ({v})')
+    return (x, y, z) + _quat(phi, theta, psi), var
 
 
 def msg_to_measurement(msg) -> np.ndarray:
@@ -429,6 +473,11 @@ def msg_to_measurement(msg) -> np.ndarray:
         raise MessageError(
             f'expected geometry_msgs/msg/PoseWithCovarianceStamped, got {type(msg).__name__}') \
             from None
+    return _measurement_of_pose_values(vals)
+
+
+def _measurement_of_pose_values(vals):
+    """msg_to_measurement of the 7 pose fields (position xyz, orientation xyzw)."""
     if not _isfinite(sum(vals)):
         _bad_values(vals, 'measurement [position, orientation]')
     r = _quat_to_r(vals[3], vals[4], vals[5], vals[6], 'measurement orientation')
@@ -444,6 +493,11 @@ def msg_to_measurement_variances(msg) -> np.ndarray:
         raise MessageError(
             f'expected geometry_msgs/msg/PoseWithCovarianceStamped, got {type(msg).__name__}') \
             from None
+    return _variances_of_covariance(cov)
+
+
+def _variances_of_covariance(cov):
+    """msg_to_measurement_variances of the 36 covariance entries."""
     if len(cov) != 36:
         raise MessageError(f'measurement covariance must have 36 entries, got {len(cov)}')
     var = np.array(cov, dtype=float)[0::7]
@@ -473,38 +527,45 @@ def _joint_arrays(msg):
     except AttributeError:
         raise MessageError(f'expected sensor_msgs/msg/JointState, got {type(msg).__name__}') \
             from None
+    _check_joint_arrays(names, pos, vel, eff)
+    return vel, eff
+
+
+def _check_joint_arrays(names, pos, vel, eff):
+    """MessageError unless names are rotor_1..4 in order and each array has 4 entries."""
     if list(names) != _ROTOR_LIST:
         raise MessageError(f'rotor JointState names must be {_ROTOR_LIST} in this order, '
                            f'got {list(names)}')
     for field, arr in (('velocity', vel), ('position', pos), ('effort', eff)):
         if len(arr) != 4:
             raise MessageError(f'rotor JointState {field} must have 4 entries, got {len(arr)}')
-    return vel, eff
 
 
 def joint_state_to_rotors(msg) -> np.ndarray:
     """Rotor speeds (4,) rad/s of a rotor JointState; validates names (exactly rotor_1..4 in
     order), that position, velocity and effort have 4 entries, and finite velocities."""
     vel, _ = _joint_arrays(msg)
-    vals = [float(v) for v in vel]
+    return _finite_array(vel, 'rotor JointState velocity')
+
+
+def _finite_array(seq, what):
+    """The numbers of ``seq`` as a float array, MessageError unless all are finite."""
+    vals = [float(v) for v in seq]
     if not _isfinite(sum(vals)):
-        _bad_values(vals, 'rotor JointState velocity')
+        _bad_values(vals, what)
     return np.array(vals)
 
 
 def joint_state_to_thrusts(msg) -> np.ndarray:
     """Rotor thrusts (4,) N (the ``effort`` field) of a rotor JointState, validated likewise."""
     _, eff = _joint_arrays(msg)
-    vals = [float(v) for v in eff]
-    if not _isfinite(sum(vals)):
-        _bad_values(vals, 'rotor JointState effort')
-    return np.array(vals)
+    return _finite_array(eff, 'rotor JointState effort')
 
 
 # --- control, wind, clock ----------------------------------------------------------------
 def control_to_wrench(U4, stamp_ns: int) -> WrenchStamped:
     """WrenchStamped (frame 'base_link'): force.z = U1 (N), torque = (U2, U3, U4) (N m)."""
-    u1, u2, u3, u4 = _floats(U4, 4, 'control U4')
+    u1, u2, u3, u4 = _control_values(U4)
     msg = WrenchStamped()
     _set_stamp(msg.header, stamp_ns, BODY_FRAME)
     w = msg.wrench
@@ -512,6 +573,10 @@ def control_to_wrench(U4, stamp_ns: int) -> WrenchStamped:
     t = w.torque
     t.x, t.y, t.z = u2, u3, u4
     return msg
+
+
+def _control_values(U4):
+    return _floats(U4, 4, 'control U4')
 
 
 def wrench_to_control(msg) -> np.ndarray:
@@ -522,6 +587,11 @@ def wrench_to_control(msg) -> np.ndarray:
     except AttributeError:
         raise MessageError(
             f'expected geometry_msgs/msg/WrenchStamped, got {type(msg).__name__}') from None
+    return _control_of_values(vals)
+
+
+def _control_of_values(vals):
+    """wrench_to_control of (force.z, torque.x, torque.y, torque.z)."""
     if not _isfinite(sum(vals)):
         _bad_values(vals, 'control [force.z, torque.x, torque.y, torque.z]')
     return np.array(vals, dtype=float)
@@ -529,12 +599,16 @@ def wrench_to_control(msg) -> np.ndarray:
 
 def wind_to_msg(v3, stamp_ns: int) -> Vector3Stamped:
     """Vector3Stamped (frame 'odom') of the gust velocity (m/s, world frame)."""
-    vx, vy, vz = _floats(v3, 3, 'wind v3')
+    vx, vy, vz = _wind_values(v3)
     msg = Vector3Stamped()
     _set_stamp(msg.header, stamp_ns, WORLD_FRAME)
     v = msg.vector
     v.x, v.y, v.z = vx, vy, vz
     return msg
+
+
+def _wind_values(v3):
+    return _floats(v3, 3, 'wind v3')
 
 
 def msg_to_wind(msg) -> np.ndarray:
@@ -545,6 +619,11 @@ def msg_to_wind(msg) -> np.ndarray:
     except AttributeError:
         raise MessageError(
             f'expected geometry_msgs/msg/Vector3Stamped, got {type(msg).__name__}') from None
+    return _wind_of_values(vals)
+
+
+def _wind_of_values(vals):
+    """msg_to_wind of (x, y, z)."""
     if not _isfinite(sum(vals)):
         _bad_values(vals, 'wind vector')
     return np.array(vals, dtype=float)

@@ -15,7 +15,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from . import diagnostics as D
-from .convert import MessageError, header_ns
+from .convert import MessageError, header_ns, raw_stamp_ns
 from . import topics as T
 from .graph import active_observers, expected_subscribers, graph_plan, is_replay
 from .qos import qos_for
@@ -139,10 +139,11 @@ class QuadNode(Node):
             self._diag_pub.publish(D.diagnostic_array(stamp, [status]))
 
     def stamp_of_msg(self, msg, what: str) -> int | None:
-        """header_ns(msg); None after a `bad_input` event when the stamp is malformed
-        (nanosec >= 1e9): the caller drops the message (a stamp is its only identity)."""
+        """The stamp of a message, or of its serialized bytes (a raw subscription's);
+        None after a `bad_input` event when the stamp is malformed (nanosec >= 1e9, or
+        bytes too short): the caller drops the message (a stamp is its only identity)."""
         try:
-            return header_ns(msg)
+            return raw_stamp_ns(msg) if isinstance(msg, bytes) else header_ns(msg)
         except MessageError as exc:
             self.event('bad_input', f'{what}: unreadable stamp ({exc}); dropped')
             return None

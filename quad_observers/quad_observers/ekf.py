@@ -48,7 +48,10 @@ restored to the last good snapshot (that of the previous step), a 'nan' event is
 and that snapshot's finite estimate is returned. diagnostics(): traces of the position and
 angle covariance, the last and the mean NIS (E = 6 for a consistent filter), restores.
 
-Cost: about 70-80 us per step (18 x 18 numpy products, one 6 x 6 solve).
+Cost: the five 18 x 18 numpy products and the 6 x 6 solve of the plain formulation (kept
+as they are: their rounding is BLAS's); the products with H (selections and exact sums of
+two entries) and the Jacobian (its 14 state-dependent entries into a template) are written
+out (issue 12).
 """
 from __future__ import annotations
 
@@ -58,16 +61,16 @@ import numpy as np
 
 from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, STATE_SIZE, accelerations
-from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.noise import hold_steps_for
 from quad_plant.params import VehicleParams, vehicle_params
 
-from .base import Observer, config_numbers
+from .base import CommandedGyroSpeed, Observer, config_numbers
 
 NOISE_SIZE = 6
 FILTER_SIZE = STATE_SIZE + NOISE_SIZE
 PSI_CHANNEL = 5                    # index of psi among the measured outputs
 NOISE_MODELS = ('held', 'white')
+_QUIET = np.errstate(invalid='ignore', over='ignore', divide='ignore')
 
 # -- the discrete nominal model ---------------------------------------------------------
 def nominal_step(x, U, gyro: float, p: VehicleParams, dt: float) -> np.ndarray:
@@ -81,37 +84,50 @@ def nominal_step(x, U, gyro: float, p: VehicleParams, dt: float) -> np.ndarray:
 
 def nominal_jacobian(x, U, gyro: float, p: VehicleParams) -> np.ndarray:
     """df_nom/dx (12, 12), analytic (U and gyro do not depend on x)."""
+    A = np.zeros((STATE_SIZE, STATE_SIZE))
+    for i in range(6):
+        A[2 * i, 2 * i + 1] = 1.0
+    for (row, col), value in zip(JACOBIAN_ENTRIES, _jacobian_values(x, U[0], gyro, p)):
+        A[row, col] = value
+    return A
+
+
+#: The entries of df_nom/dx that depend on the state (the others: 1 at (2i, 2i + 1), else 0).
+JACOBIAN_ENTRIES = ((1, 6), (1, 8), (1, 10), (3, 6), (3, 8), (3, 10), (5, 6), (5, 8),
+                    (7, 9), (7, 11), (9, 7), (9, 11), (11, 7), (11, 9))
+
+
+def _jacobian_values(x, U1, gyro: float, p: VehicleParams) -> tuple:
+    """The values of JACOBIAN_ENTRIES at x (a sequence of 12)."""
     phi, theta, psi = x[6], x[8], x[10]
     phid, thetad, psid = x[7], x[9], x[11]
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
     cpsi, spsi = math.cos(psi), math.sin(psi)
-    thrust = U[0] / p.mass
+    thrust = U1 / p.mass
     Ix, Iy, Iz, Jr = p.Ix, p.Iy, p.Iz, p.rotor_inertia
-    A = np.zeros((STATE_SIZE, STATE_SIZE))
-    for i in range(6):
-        A[2 * i, 2 * i + 1] = 1.0
-    # xdd = (cphi sth cpsi + sphi spsi) T
-    A[1, 6] = (-sphi * sth * cpsi + cphi * spsi) * thrust
-    A[1, 8] = cphi * cth * cpsi * thrust
-    A[1, 10] = (-cphi * sth * spsi + sphi * cpsi) * thrust
-    # ydd = (cphi sth spsi - sphi cpsi) T
-    A[3, 6] = (-sphi * sth * spsi - cphi * cpsi) * thrust
-    A[3, 8] = cphi * cth * spsi * thrust
-    A[3, 10] = (cphi * sth * cpsi + sphi * spsi) * thrust
-    # zdd = -g + cphi cth T
-    A[5, 6] = -sphi * cth * thrust
-    A[5, 8] = -cphi * sth * thrust
-    # phidd = thetad psid (Iy - Iz)/Ix - Jr/Ix thetad gyro + l U2/Ix
-    A[7, 9] = psid * (Iy - Iz) / Ix - Jr / Ix * gyro
-    A[7, 11] = thetad * (Iy - Iz) / Ix
-    # thetadd = phid psid (Iz - Ix)/Iy - Jr/Iy phid gyro + l U3/Iy
-    A[9, 7] = psid * (Iz - Ix) / Iy - Jr / Iy * gyro
-    A[9, 11] = phid * (Iz - Ix) / Iy
-    # psidd = phid thetad (Ix - Iy)/Iz + U4/Iz
-    A[11, 7] = thetad * (Ix - Iy) / Iz
-    A[11, 9] = phid * (Ix - Iy) / Iz
-    return A
+    return (
+        # xdd = (cphi sth cpsi + sphi spsi) T
+        (-sphi * sth * cpsi + cphi * spsi) * thrust,
+        cphi * cth * cpsi * thrust,
+        (-cphi * sth * spsi + sphi * cpsi) * thrust,
+        # ydd = (cphi sth spsi - sphi cpsi) T
+        (-sphi * sth * spsi - cphi * cpsi) * thrust,
+        cphi * cth * spsi * thrust,
+        (cphi * sth * cpsi + sphi * spsi) * thrust,
+        # zdd = -g + cphi cth T
+        -sphi * cth * thrust,
+        -cphi * sth * thrust,
+        # phidd = thetad psid (Iy - Iz)/Ix - Jr/Ix thetad gyro + l U2/Ix
+        psid * (Iy - Iz) / Ix - Jr / Ix * gyro,
+        thetad * (Iy - Iz) / Ix,
+        # thetadd = phid psid (Iz - Ix)/Iy - Jr/Iy phid gyro + l U3/Iy
+        psid * (Iz - Ix) / Iy - Jr / Iy * gyro,
+        phid * (Iz - Ix) / Iy,
+        # psidd = phid thetad (Ix - Iy)/Iz + U4/Iz
+        thetad * (Ix - Iy) / Iz,
+        phid * (Ix - Iy) / Iz,
+    )
 
 
 def nominal_step_jacobian(x, U, gyro: float, p: VehicleParams, dt: float) -> np.ndarray:
@@ -194,6 +210,30 @@ class ExtendedKalmanFilter(Observer):
         self._last_nis = math.nan
         self._nis_sum = 0.0
         self._nan_restores = 0
+        # -- the step kernel (issue 12): the numbers of the plain formulation bit for bit --
+        self._gyro_speed = CommandedGyroSpeed(self.model)
+        self._transition_dt = None                  # dt of the F template below
+        self._jacobian_flat = [row * FILTER_SIZE + col for row, col in JACOBIAN_ENTRIES]
+        n, m = FILTER_SIZE, NOISE_SIZE
+        self._FP = np.zeros((n, n))
+        self._PHt = np.zeros((n, m))
+        self._S = np.zeros((m, m))
+        self._rhs = np.zeros((m, n + 1))            # [(P H^T)^T, innovation] of the solve
+        self._I_KH = self._identity.copy()          # its rate columns stay those of I
+        # the measured and the noise columns of I and of I - K H; the rows of P H^T that H
+        # picks; the two parts of the solve's right-hand side
+        self._KH_columns = ((self._identity[:, 0:STATE_SIZE:2], self._I_KH[:, 0:STATE_SIZE:2]),
+                            (self._identity[:, STATE_SIZE:], self._I_KH[:, STATE_SIZE:]))
+        self._PHt_rows = (self._PHt[0:STATE_SIZE:2], self._PHt[STATE_SIZE:])
+        self._rhs_gain = self._rhs[:, :FILTER_SIZE]
+        self._rhs_innovation = self._rhs[:, FILTER_SIZE]
+        self._I_KH_P = np.zeros((n, n))
+        self._joseph = np.zeros((n, n))
+        self._KR = np.zeros((n, m))
+        self._KRK = np.zeros((n, n))
+        self._sum = np.zeros((n, n))
+        self._R_diagonal = np.diag(self.R).copy()  # R is diagonal: K R = K diag(R)
+        self._zeros_KR = np.zeros((n, m))
 
     # -- Observer interface ----------------------------------------------------------------
     def _reset(self, y0, u0):
@@ -209,17 +249,11 @@ class ExtendedKalmanFilter(Observer):
     def _step(self, y, u_prev, dt):
         k = self.start_step + self._steps
         try:
-            with np.errstate(invalid='ignore', over='ignore', divide='ignore'):  # checked below
-                if self._steps > 0:
-                    self._predict(u_prev, dt)
-                if self.hold_steps is not None and k % self.hold_steps == 0:
-                    self._renew_noise()
-                nis = self._update(y)
+            nis, finite = self._filter_step(y, u_prev, dt, k)
         except np.linalg.LinAlgError as exc:
             nis, problem = math.nan, f'linear algebra failed ({exc})'
         else:
-            problem = None if (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))
-                               and math.isfinite(nis)) else 'state or covariance not finite'
+            problem = None if finite else 'state or covariance not finite'
         self._steps += 1
         if problem is not None:
             self.x, self.P = self._good[0].copy(), self._good[1].copy()
@@ -231,6 +265,17 @@ class ExtendedKalmanFilter(Observer):
             self._last_nis = nis
             self._nis_sum += nis
         return self.x[:STATE_SIZE].copy()
+
+    @_QUIET                                                     # checked by the caller
+    def _filter_step(self, y, u_prev, dt, k):
+        """Predict (not at the first step), renew the noise states, update; returns the NIS
+        and whether x, P and the NIS are finite."""
+        if self._steps > 0:
+            self._predict(u_prev, dt)
+        if self.hold_steps is not None and k % self.hold_steps == 0:
+            self._renew_noise()
+        nis = self._update(y)
+        return nis, _finite(self.x) and _finite(self.P) and math.isfinite(nis)
 
     def diagnostics(self) -> dict:
         good_steps = self._steps - self._nan_restores
@@ -244,15 +289,39 @@ class ExtendedKalmanFilter(Observer):
         }
 
     # -- filter steps --------------------------------------------------------------------
+    def _transition(self, dt):
+        """F = I + dt df_nom/dx with its constant entries for this dt (the state-dependent
+        ones are written by _predict), built as I + dt A once per dt."""
+        if dt != self._transition_dt:
+            constant = np.zeros((STATE_SIZE, STATE_SIZE))
+            for i in range(6):
+                constant[2 * i, 2 * i + 1] = 1.0
+            F = self._identity.copy()
+            F[:STATE_SIZE, :STATE_SIZE] += dt * constant
+            self._F, self._F_T, self._F_flat = F, F.T, F.reshape(-1)
+            self._q_dt = self.q_rows * dt
+            self._transition_dt = dt
+        return self._F
+
     def _predict(self, u, dt):
         """x_{k|k-1}, P_{k|k-1} from x_{k-1|k-1}, P_{k-1|k-1} and u_{k-1}; n is held."""
-        x = self.x[:STATE_SIZE]
-        gyro = gyro_speed(unmix(u, self.model))
-        F = self._identity.copy()
-        F[:STATE_SIZE, :STATE_SIZE] += dt * nominal_jacobian(x, u, gyro, self.model)
-        self.x[:STATE_SIZE] = nominal_step(x, u, gyro, self.model, dt)
-        P = F @ self.P @ F.T
-        P[np.arange(STATE_SIZE), np.arange(STATE_SIZE)] += self.q_rows * dt
+        x = self.x[:STATE_SIZE].tolist()
+        U1, U2, U3, U4 = u.tolist()
+        gyro = self._gyro_speed(U1, U2, U3, U4)              # gyro_speed(unmix(u))
+        F = self._transition(dt)
+        # F = I + dt df_nom/dx: off the diagonal 0 + dt J (as `F[:12, :12] += dt J`)
+        self._F_flat[self._jacobian_flat] = [0.0 + dt * value for value in
+                                             _jacobian_values(x, U1, gyro, self.model)]
+        # nominal_step: x + dt f_nom(x, u), f_nom = [rates; accelerations of eq. (1)]
+        acc = accelerations(x, U1, U2, U3, U4, gyro, self.model)
+        new = []
+        for i in range(6):
+            new.append(x[2 * i] + dt * x[2 * i + 1])
+            new.append(x[2 * i + 1] + dt * acc[i])
+        self.x[:STATE_SIZE] = new
+        P = np.matmul(np.matmul(F, self.P, out=self._FP), self._F_T)     # F P F^T
+        diagonal = P.reshape(-1)[0:STATE_SIZE * (FILTER_SIZE + 1):FILTER_SIZE + 1]
+        np.add(diagonal, self._q_dt, out=diagonal)                       # + Q dt
         self.P = P
 
     def _renew_noise(self):
@@ -263,15 +332,42 @@ class ExtendedKalmanFilter(Observer):
         self.P[self._noise, self._noise] = np.diag(self.noise_state_variance)
 
     def _update(self, y) -> float:
-        """Incorporate y_k; returns the normalised innovation squared e^T S^-1 e."""
-        innovation = y - self.H @ self.x
+        """Incorporate y_k; returns the normalised innovation squared e^T S^-1 e.
+
+        H has two unit entries per row (the measured state and its noise state) and one
+        per column, so H x, P H^T, H (P H^T) and K H are exact sums of two terms or copies
+        of entries (what the products with H give, bit for bit); the products with dense
+        factors stay the same numpy products.
+        """
+        P = self.P
+        x = self.x.tolist()
+        y = y.tolist()
+        innovation = [y[i] - (x[2 * i] + x[STATE_SIZE + i]) for i in range(6)]   # y - H x
         innovation[PSI_CHANNEL] = wrap_angle_error(innovation[PSI_CHANNEL])
-        PHt = self.P @ self.H.T
-        S = self.H @ PHt + self.R
-        solved = np.linalg.solve(S, np.column_stack([PHt.T, innovation]))
+        innovation = np.array(innovation)
+        PHt = np.add(P[:, 0:STATE_SIZE:2], P[:, STATE_SIZE:], out=self._PHt)      # P H^T
+        S = np.add(*self._PHt_rows, out=self._S)                                 # H P H^T
+        np.add(S, self.R, out=S)
+        self._rhs_gain[...] = PHt.T
+        self._rhs_innovation[...] = innovation
+        solved = np.linalg.solve(S, self._rhs)
         K = solved[:, :FILTER_SIZE].T
         self.x = self.x + K @ innovation
-        I_KH = self._identity - K @ self.H
-        P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T
-        self.P = 0.5 * (P + P.T)
+        # I - K H: K's columns subtracted from the measured and the noise columns of I
+        for identity_columns, I_KH_columns in self._KH_columns:
+            np.subtract(identity_columns, K, out=I_KH_columns)
+        I_KH = self._I_KH
+        # Joseph form (I - KH) P (I - KH)^T + K R K^T; K R = K diag(R) (+ 0 turns a -0
+        # into the +0 the product with R's zeros gives)
+        joseph = np.matmul(np.matmul(I_KH, P, out=self._I_KH_P), I_KH.T, out=self._joseph)
+        KR = np.multiply(K, self._R_diagonal, out=self._KR)
+        np.add(KR, self._zeros_KR, out=KR)
+        total = np.add(joseph, np.matmul(KR, K.T, out=self._KRK), out=self._sum)
+        self.P = 0.5 * np.add(total, total.T, out=self._joseph)
         return float(innovation @ solved[:, FILTER_SIZE])
+
+
+def _finite(array) -> bool:
+    """All elements finite: a finite sum of squares proves it; otherwise check each."""
+    flat = array.reshape(-1)
+    return math.isfinite(flat.dot(flat)) or bool(np.all(np.isfinite(array)))

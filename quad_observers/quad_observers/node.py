@@ -20,6 +20,7 @@ from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
+from quad_msgs_py import wire as W
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import mix
@@ -48,10 +49,11 @@ class ObserverNode(QuadNode):
         self.inputs = StampMatcher(capacity=1024)
         self.pub_estimate = self.publisher(T.estimate_topic(name))
         if self.host.uses_truth:
-            self.input_subscriptions = [self.subscription(T.TRUTH, self.on_truth)]
+            self.input_subscriptions = [self.subscription(T.TRUTH, self.on_truth, raw=True)]
         else:
-            self.input_subscriptions = [self.subscription(T.MEASUREMENT, self.on_measurement),
-                                        self.subscription(T.CONTROL, self.on_control)]
+            self.input_subscriptions = [
+                self.subscription(T.MEASUREMENT, self.on_measurement, raw=True),
+                self.subscription(T.CONTROL, self.on_control, raw=True)]
         self.listen_sync(on_joined=self.on_joined)
         self.next_step = None           # step index of the next estimate
         self.last_y = None
@@ -59,12 +61,12 @@ class ObserverNode(QuadNode):
         self.start_handshake()
 
     # -- inputs --------------------------------------------------------------------------
-    def on_measurement(self, msg):
+    def on_measurement(self, data: bytes):
         self.heard.add(T.MEASUREMENT)
-        stamp = self.stamp_of_msg(msg, 'measurement')
+        stamp = self.stamp_of_msg(data, 'measurement')
         if stamp is None:
             return
-        y = self.decode(C.msg_to_measurement, msg, stamp, 'measurement', self.last_y)
+        y = self.decode(W.decode_measurement, data, stamp, 'measurement', self.last_y)
         if y is None:
             return
         self.last_y = y
@@ -74,25 +76,25 @@ class ObserverNode(QuadNode):
             self.next_step = self.step_of(stamp)
         self.try_step()
 
-    def on_control(self, msg):
+    def on_control(self, data: bytes):
         self.heard.add(T.CONTROL)
-        stamp = self.stamp_of_msg(msg, 'control')
+        stamp = self.stamp_of_msg(data, 'control')
         if stamp is None:
             return
         last = self.last_u if self.last_u is not None else self.host.hover
-        u = self.decode(C.wrench_to_control, msg, stamp, 'control', last)
+        u = self.decode(W.decode_control, data, stamp, 'control', last)
         self.last_u = u
         if self.put_first(self.inputs, CONTROL_KEY, stamp, u, 'control'):
             self.try_step()
 
-    def on_truth(self, msg):
+    def on_truth(self, data: bytes):
         self.heard.add(T.TRUTH)
-        stamp = self.stamp_of_msg(msg, 'truth')
+        stamp = self.stamp_of_msg(data, 'truth')
         if stamp is None:
             return
         if self.joining and (self.next_step is None or self.step_of(stamp) < self.next_step):
             return
-        x = self.decode(C.odometry_to_state, msg, stamp, 'truth')
+        x = self.decode(W.decode_odometry, data, stamp, 'truth')
         if x is not None:
             self.publish(stamp, self.host.truth(self.step_of(stamp), x))
 
@@ -142,7 +144,7 @@ class ObserverNode(QuadNode):
         if result.estimate is None:
             return
         self._last_stamp_ns = stamp
-        self.pub_estimate.publish(C.state_to_odometry(result.estimate, stamp))
+        self.pub_estimate.publish(W.encode_odometry(result.estimate, stamp))
         if result.k % int(round(self.rate_hz)) == 0:
             self.health(stamp, self.host.diagnostics(result.k))
 

@@ -18,10 +18,9 @@ import numpy as np
 
 from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import accelerations
-from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.params import vehicle_params
 
-from .base import Observer, config_numbers
+from .base import CommandedGyroSpeed, Observer, config_numbers
 
 
 class SlidingModeObserver(Observer):
@@ -33,6 +32,7 @@ class SlidingModeObserver(Observer):
         self.k1 = config_numbers(config, 'k1', 6, nonnegative=True)
         self.k2 = config_numbers(config, 'k2', 6, nonnegative=True)
         self.eps = config_numbers(config, 'boundary_layer', 6, positive=True)
+        self._gyro_speed = CommandedGyroSpeed(self.model)
         self.x = [0.0] * 12
 
     def _reset(self, y0, u0):
@@ -42,11 +42,13 @@ class SlidingModeObserver(Observer):
 
     def _step(self, y, u_prev, dt):
         x = self.x
-        gyro = gyro_speed(unmix(u_prev, self.model))
-        acc = accelerations(x, u_prev[0], u_prev[1], u_prev[2], u_prev[3], gyro, self.model)
+        U1, U2, U3, U4 = u_prev.tolist()
+        gyro = self._gyro_speed(U1, U2, U3, U4)              # gyro_speed(unmix(u_prev))
+        acc = accelerations(x, U1, U2, U3, U4, gyro, self.model)
+        y = y.tolist()
         new = list(x)
         for i in range(6):
-            e = float(y[i]) - x[2 * i]
+            e = y[i] - x[2 * i]
             if i == 5:                               # psi: wrap the output error
                 e = wrap_angle_error(e)
             v = e / self.eps[i]

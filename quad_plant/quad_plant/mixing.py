@@ -10,6 +10,8 @@ The plant applies l*U2 and l*U3 as torques (see dynamics.py), so U2, U3 here are
 """
 from __future__ import annotations
 
+from math import sqrt
+
 import numpy as np
 
 from .params import VehicleParams
@@ -34,6 +36,17 @@ def mix(rotor_speeds, p: VehicleParams) -> np.ndarray:
                      d * (s[1] + s[3] - s[0] - s[2])])
 
 
+def mix_values(o1: float, o2: float, o3: float, o4: float, p: VehicleParams) -> tuple:
+    """`mix` of four rotor speeds given as Python floats, as a tuple of floats (the same
+    operations in the same order, without numpy: the controller's hot path)."""
+    s1, s2, s3, s4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
+    b, d = p.b, p.d
+    return (b * (s1 + s2 + s3 + s4),
+            b * (s4 - s2),
+            b * (s3 - s1),
+            d * (s2 + s4 - s1 - s3))
+
+
 def rotor_thrusts(rotor_speeds, p: VehicleParams) -> np.ndarray:
     """Each rotor's thrust b Omega_i^2 (N)."""
     return p.b * np.square(np.asarray(rotor_speeds, dtype=float))
@@ -56,11 +69,29 @@ def unmix(U, p: VehicleParams) -> np.ndarray:
     from the request: callers publish mix(unmix(U)) so U and rotor speeds always agree.
     """
     U1, U2, U3, U4 = (float(u) for u in U)
+    return np.array(unmix_values(U1, U2, U3, U4, p))
+
+
+def unmix_values(U1: float, U2: float, U3: float, U4: float, p: VehicleParams) -> tuple:
+    """`unmix` of U1..U4 given as Python floats, as a tuple of rotor speeds (the same
+    operations in the same order; math.sqrt and np.sqrt are both the correctly rounded
+    IEEE square root)."""
     quarter = U1 / (4.0 * p.b)
     yaw = U4 / (4.0 * p.d)
-    s1 = quarter - U3 / (2.0 * p.b) - yaw
-    s2 = quarter - U2 / (2.0 * p.b) + yaw
-    s3 = quarter + U3 / (2.0 * p.b) - yaw
-    s4 = quarter + U2 / (2.0 * p.b) + yaw
+    two_b = 2.0 * p.b
+    s1 = quarter - U3 / two_b - yaw
+    s2 = quarter - U2 / two_b + yaw
+    s3 = quarter + U3 / two_b - yaw
+    s4 = quarter + U2 / two_b + yaw
     lo, hi = p.rotor_speed_min ** 2, p.rotor_speed_max ** 2
-    return np.sqrt(np.clip(np.array([s1, s2, s3, s4]), lo, hi))
+    return (sqrt(_clip(s1, lo, hi)), sqrt(_clip(s2, lo, hi)),
+            sqrt(_clip(s3, lo, hi)), sqrt(_clip(s4, lo, hi)))
+
+
+def _clip(value: float, lo: float, hi: float) -> float:
+    """np.clip of one float: NaN stays NaN; max with lo, then min with hi (a tie gives the
+    bound)."""
+    if value != value:
+        return value
+    value = value if value > lo else lo
+    return value if value < hi else hi

@@ -11,7 +11,7 @@ import time
 
 from std_msgs.msg import Int64, String
 
-from quad_msgs_py import convert as C, sync as M, topics as T
+from quad_msgs_py import convert as C, sync as M, topics as T, wire as W
 from quad_msgs_py.graph import nodes_that_announce
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.qos import qos_for
@@ -38,7 +38,7 @@ class PlantNode(QuadNode):
         self.pub_end = self.publisher(T.SYNC_END, String)
         self.pub_joined = self.publisher(T.SYNC_JOINED, String)
         self.commands = StampMatcher(capacity=4 * self.barrier.window + 16)
-        self.rotor_cmd_subscription = self.subscription(T.ROTOR_CMD, self.on_rotor_cmd)
+        self.rotor_cmd_subscription = self.subscription(T.ROTOR_CMD, self.on_rotor_cmd, raw=True)
         self.estimate_subscriptions = {}          # heard observers (raw: stamps only)
         for name in self.observer_names:
             self.hear_observer(name)
@@ -57,11 +57,11 @@ class PlantNode(QuadNode):
             self.start_handshake()
         self.create_timer(0.05, self.on_watchdog)
 
-    def on_rotor_cmd(self, msg):
-        stamp = self.stamp_of_msg(msg, 'rotor_cmd')
+    def on_rotor_cmd(self, data: bytes):
+        stamp = self.stamp_of_msg(data, 'rotor_cmd')
         if stamp is None:
             return
-        cmd = self.decode(C.joint_state_to_rotors, msg, stamp, 'rotor_cmd', self.last_cmd)
+        cmd = self.decode(W.decode_rotors, data, stamp, 'rotor_cmd', self.last_cmd)
         if self.put_first(self.commands, CONTROLLER, stamp, cmd, 'rotor_cmd'):
             k = self.step_of(stamp)       # (a stamp off the step grid is no step's command)
             self.barrier.delivered(CONTROLLER, k if C.stamp_ns(k, self.rate_hz) == stamp else None)
@@ -144,12 +144,14 @@ class PlantNode(QuadNode):
         s = self.sample
         self.k = s.k
         stamp = self._last_stamp_ns = C.stamp_ns(s.k, self.rate_hz)
-        # The measurement is on the critical path of the step: first.
-        self.pub_measurement.publish(C.measurement_to_msg(s.measurement, stamp, self.noise_variance))
-        self.pub_truth.publish(C.state_to_odometry(s.state, stamp))
-        self.pub_wind.publish(C.wind_to_msg(s.wind, stamp))
-        self.pub_rotors.publish(C.rotors_to_joint_state(s.rotor_speeds, s.thrusts, stamp))
-        self.pub_clock.publish(C.clock_msg(stamp))
+        # The measurement is on the critical path of the step: first. (Serialized by the
+        # wire codecs: the bytes rclpy would send, without building message objects.)
+        self.pub_measurement.publish(W.encode_measurement(s.measurement, stamp,
+                                                          self.noise_variance))
+        self.pub_truth.publish(W.encode_odometry(s.state, stamp))
+        self.pub_wind.publish(W.encode_wind(s.wind, stamp))
+        self.pub_rotors.publish(W.encode_rotors(s.rotor_speeds, s.thrusts, stamp))
+        self.pub_clock.publish(W.encode_clock(stamp))
         self.barrier.published(s.k)
         if s.k % int(round(self.rate_hz)) == 0:
             self.report_health()

@@ -87,6 +87,7 @@ class HeldGaussianNoise:
         self._epoch = -1          # epoch of the held value; -1: nothing drawn yet
         self._last_k = -1
         self._value = np.zeros_like(variance)
+        self._values = tuple(self._value.tolist())
 
     @property
     def variance(self) -> np.ndarray:
@@ -109,6 +110,16 @@ class HeldGaussianNoise:
 
     def sample(self, k: int) -> np.ndarray:
         """The noise value (n,) of step k (a copy; the held value for k's epoch)."""
+        self._advance(k)
+        return self._value.copy()
+
+    def sample_values(self, k: int) -> tuple:
+        """As `sample`, as a tuple of Python floats (the same numbers; no array is made)."""
+        self._advance(k)
+        return self._values
+
+    def _advance(self, k: int) -> None:
+        """Check k against the calling protocol; draw the value of a new epoch."""
         if isinstance(k, bool):
             raise ValueError('k must be an integer step index, got a bool')
         try:
@@ -123,6 +134,7 @@ class HeldGaussianNoise:
         epoch = k // self._hold_steps
         if epoch == self._epoch + 1:
             self._value = self._std * self._rng.standard_normal(self._variance.size)
+            self._values = tuple(self._value.tolist())
             self._epoch = epoch
         elif epoch != self._epoch:
             raise ValueError(
@@ -130,7 +142,6 @@ class HeldGaussianNoise:
                 f'after k = {self._last_k}; sample() must be called with k = 0, 1, 2, ... '
                 f'(hold_steps = {self._hold_steps})')
         self._last_k = k
-        return self._value.copy()
 
     def __repr__(self) -> str:
         return (f'HeldGaussianNoise(variance={self._variance.tolist()}, '

@@ -11,17 +11,20 @@ Integration: fixed-step RK4 with `substeps` per graph step on the augmented stat
 transport delay of the commanded rotor speeds followed by a first-order lag per rotor.
 Wind: the Dryden gust of step k is held over [t_k, t_k+1] and enters as a translational
 disturbance acceleration k_w * v_wind (or drag k_w * (v_wind - v)).
+Numerics (issue 12): the step runs on Python floats with `math` (numpy's per-call overhead
+dominates for 16 numbers); arrays are made only for the returned sample. Every operation is
+the one of the straightforward form in the same order, so the results are bit-identical to
+it (tests/quad_plant/test_golden_plant.py replays the golden data of the numpy-era plant).
 """
 from __future__ import annotations
 
 import math
 from collections import deque
 from dataclasses import dataclass
+from math import cos, sin
 
 import numpy as np
 
-from .dynamics import MEASURED_INDICES, accelerations
-from .mixing import rotor_thrusts
 from .noise import HeldGaussianNoise, hold_steps_for
 from .params import VehicleParams, random_stream, vehicle_params
 from .wind import KT, DrydenGust, low_altitude_turbulence
@@ -57,14 +60,28 @@ class Actuator:
         if delay_steps < 0:
             raise ValueError('actuator delay must be >= 0')
         self.delay_steps = delay_steps
-        self._queue = deque([np.array(initial_cmd, float)] * delay_steps)
+        # The queue holds private copies as (nested) lists of Python floats: the plant's hot
+        # path (`delay`) reads them without numpy, `push` returns them as arrays.
+        self._queue = deque([np.array(initial_cmd, float).tolist()] * delay_steps)
 
     def push(self, cmd) -> np.ndarray:
         """Accept the command of step k; return the one acting over step k (that of k - D)."""
+        return np.array(self.delay(np.array(cmd, float).tolist()), float)
+
+    def delay(self, values):
+        """As `push`, for a command the caller already holds as its own list or tuple of floats
+        (not copied, not converted): returns the one pushed D steps earlier."""
         if self.delay_steps == 0:
-            return np.array(cmd, float)
-        self._queue.append(np.array(cmd, float))
+            return values
+        self._queue.append(values)
         return self._queue.popleft()
+
+
+def _all_finite(values) -> bool:
+    """True if every value is finite. A finite sum proves it (NaN and inf propagate through
+    a sum); only a non-finite sum, which finite values can also give by overflow, needs the
+    value-by-value check."""
+    return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
 
 
 class Plant:
@@ -74,6 +91,13 @@ class Plant:
         self.case = run['case'] if case is None else case
         self.seed = int(run['seed'] if seed is None else seed)
         self.params: VehicleParams = vehicle_params(config['vehicle'], self.case)
+        p = self.params
+        # Parameter combinations of eq. (1) for `_rates` (b, d of the rotor mixing first).
+        self._model = (p.b, p.d, p.mass, p.gravity, p.Ix, p.Iy, p.Iz, p.arm_length,
+                       p.Iy - p.Iz, p.Iz - p.Ix, p.Ix - p.Iy,
+                       p.rotor_inertia / p.Ix, p.rotor_inertia / p.Iy)
+        self._rotor_min = self.params.rotor_speed_min
+        self._rotor_max = self.params.rotor_speed_max
         self.rate_hz = float(run['rate_hz'])
         if not self.rate_hz > 0:
             raise ValueError(f'run.rate_hz must be positive, got {self.rate_hz}')
@@ -81,6 +105,7 @@ class Plant:
         self.substeps = int(plant_cfg['substeps'])
         if self.substeps < 1:
             raise ValueError('plant.substeps must be >= 1')
+        self._substep = self.dt / self.substeps
         act = plant_cfg['actuator']
         self.time_constant = float(act['time_constant_s'])
         if self.time_constant < 0:
@@ -95,6 +120,7 @@ class Plant:
         self.wind_injection = wind['injection']
         if self.wind_injection not in ('acceleration', 'drag'):
             raise ValueError("plant.wind.injection must be 'acceleration' or 'drag'")
+        self._wind_drag = self.wind_injection == 'drag'
         w20 = float(wind['w20_kt']) * KT
         airspeed = float(wind['airspeed_mps']) or w20
         self._gust_args = None
@@ -119,9 +145,13 @@ class Plant:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'plant.envelope.{key} must be a positive number, got '
                                  f'{self.envelope[key]!r}')
+        self._max_tilt = float(self.envelope['max_tilt_rad'])
+        self._max_distance = float(self.envelope['max_distance_m'])
+        self._max_speed = float(self.envelope['max_speed_mps'])
         self.k = 0
         self._state = [0.0] * 16
         self._wind = (0.0, 0.0, 0.0)
+        self._wind_acceleration = (0.0, 0.0, 0.0)
         self.actuator = None
 
     # -- public API -------------------------------------------------------------------
@@ -141,7 +171,7 @@ class Plant:
             raise ValueError('plant.initial.z_m must be >= 0 (the ground is at z = 0)')
         cmd = self._clip(initial_rotor_cmd)
         self._state = [float(x0), 0.0, float(y0), 0.0, z0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                       *map(float, cmd)]
+                       *cmd]
         self.actuator = Actuator(self.delay_steps, cmd)
         self.k = 0
         self._draw_wind()
@@ -149,8 +179,8 @@ class Plant:
 
     def step(self, rotor_cmd) -> PlantSample:
         """Apply rotor_cmd_k over [t_k, t_{k+1}] and return the sample of step k+1."""
-        cmd = self.actuator.push(self._clip(rotor_cmd))
-        h = self.dt / self.substeps
+        cmd = self.actuator.delay(self._clip(rotor_cmd))
+        h = self._substep
         s = self._state
         for _ in range(self.substeps):
             s = self._rk4(s, cmd, h)
@@ -170,53 +200,140 @@ class Plant:
         return np.array(self._state[12:])
 
     # -- internals --------------------------------------------------------------------
-    def _clip(self, cmd) -> np.ndarray:
-        cmd = np.asarray(cmd, float)
-        if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
-            raise ValueError(f'rotor command must be 4 finite rotor speeds, got {cmd!r}')
-        return np.clip(cmd, self.params.rotor_speed_min, self.params.rotor_speed_max)
+    def _clip(self, cmd) -> tuple:
+        """The command as 4 Python floats clipped to the rotor speed limits, as np.clip
+        (max with the lower limit, then min with the upper one; a tie gives the limit)."""
+        values = np.asarray(cmd, float)
+        if values.shape != (4,):
+            raise ValueError(f'rotor command must be 4 finite rotor speeds, got {values!r}')
+        c1, c2, c3, c4 = values.tolist()
+        if not _all_finite((c1, c2, c3, c4)):
+            raise ValueError(f'rotor command must be 4 finite rotor speeds, got {values!r}')
+        lo, hi = self._rotor_min, self._rotor_max
+        c1, c2, c3, c4 = (c1 if c1 > lo else lo, c2 if c2 > lo else lo,
+                          c3 if c3 > lo else lo, c4 if c4 > lo else lo)
+        return (c1 if c1 < hi else hi, c2 if c2 < hi else hi,
+                c3 if c3 < hi else hi, c4 if c4 < hi else hi)
 
     def _draw_wind(self):
-        self._wind = tuple(self.gust.step()) if self.gust is not None else (0.0, 0.0, 0.0)
-
-    def _derivative(self, s, cmd):
-        p = self.params
-        o1, o2, o3, o4 = s[12], s[13], s[14], s[15]
-        q1, q2, q3, q4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
-        U1 = p.b * (q1 + q2 + q3 + q4)
-        U2 = p.b * (q4 - q2)
-        U3 = p.b * (q3 - q1)
-        U4 = p.d * (q2 + q4 - q1 - q3)
-        xdd, ydd, zdd, phidd, thetadd, psidd = accelerations(
-            s, U1, U2, U3, U4, o1 - o2 + o3 - o4, p)
+        self._wind = self.gust.step_values() if self.gust is not None else (0.0, 0.0, 0.0)
+        # The acceleration injection k_w * v_wind is constant over the step.
         kw = self.wind_gain
         wx, wy, wz = self._wind
-        if self.wind_injection == 'acceleration':
-            xdd += kw * wx
-            ydd += kw * wy
-            zdd += kw * wz
+        self._wind_acceleration = (kw * wx, kw * wy, kw * wz)
+
+    def _rates(self, vx, vy, vz, phi, phid, theta, thetad, psi, psid, o1, o2, o3, o4, cmd):
+        """The entries of ds/dt that are not a velocity of the point (augmented state
+        s = [x (12), applied rotor speeds o1..o4]): the accelerations of eq. (1) with the
+        rotor mixing and the gust, then the first-order lag of each rotor.
+
+        Returns (xdd, ydd, zdd, phidd, thetadd, psidd, od1, od2, od3, od4). Eq. (1) is
+        written out here as in `quad_plant.dynamics.accelerations`, with the combinations of
+        parameters alone precomputed; every product with a state value is evaluated in the
+        same order, so both give the same bits (tests/quad_plant/test_golden_plant.py).
+        """
+        (b, d, m, g, Ix, Iy, Iz, l, Iy_minus_Iz, Iz_minus_Ix, Ix_minus_Iy,
+         Jr_over_Ix, Jr_over_Iy) = self._model
+        # Rotor mixing (mixing.py): U1..U4 and the gyroscopic rotor speed Omega.
+        q1, q2, q3, q4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
+        U1 = b * (q1 + q2 + q3 + q4)
+        U2 = b * (q4 - q2)
+        U3 = b * (q3 - q1)
+        U4 = d * (q2 + q4 - q1 - q3)
+        gyro = o1 - o2 + o3 - o4
+        # Eq. (1).
+        cphi, sphi = cos(phi), sin(phi)
+        cth, sth = cos(theta), sin(theta)
+        cpsi, spsi = cos(psi), sin(psi)
+        thrust = U1 / m
+        cphi_sth = cphi * sth
+        xdd = (cphi_sth * cpsi + sphi * spsi) * thrust
+        ydd = (cphi_sth * spsi - sphi * cpsi) * thrust
+        zdd = -g + cphi * cth * thrust
+        phidd = thetad * psid * Iy_minus_Iz / Ix - Jr_over_Ix * thetad * gyro + l * U2 / Ix
+        thetadd = phid * psid * Iz_minus_Ix / Iy - Jr_over_Iy * phid * gyro + l * U3 / Iy
+        psidd = phid * thetad * Ix_minus_Iy / Iz + U4 / Iz
+        # The gust: k_w v_wind, or the drag k_w (v_wind - v).
+        if self._wind_drag:
+            kw = self.wind_gain
+            wx, wy, wz = self._wind
+            xdd += kw * (wx - vx)
+            ydd += kw * (wy - vy)
+            zdd += kw * (wz - vz)
         else:
-            xdd += kw * (wx - s[1])
-            ydd += kw * (wy - s[3])
-            zdd += kw * (wz - s[5])
+            ax, ay, az = self._wind_acceleration
+            xdd += ax
+            ydd += ay
+            zdd += az
+        # Actuator lag 1 / (beta s + 1) of each rotor.
         tau = self.time_constant
         if tau > 0:
-            do = [(cmd[i] - s[12 + i]) / tau for i in range(4)]
+            c1, c2, c3, c4 = cmd
+            od1, od2, od3, od4 = (c1 - o1) / tau, (c2 - o2) / tau, (c3 - o3) / tau, (c4 - o4) / tau
         else:
-            do = [0.0, 0.0, 0.0, 0.0]
-        return [s[1], xdd, s[3], ydd, s[5], zdd, s[7], phidd, s[9], thetadd, s[11], psidd, *do]
+            od1 = od2 = od3 = od4 = 0.0
+        return xdd, ydd, zdd, phidd, thetadd, psidd, od1, od2, od3, od4
 
     def _rk4(self, s, cmd, h):
+        """One classical RK4 step of length h of the augmented state s; returns a new list.
+
+        Written out per state entry: stage i evaluates the rates at the point
+        s + c_i k_{i-1} (c = h/2, h/2, h), where the rate of a position or angle is the
+        point's velocity (eq. 3) and the other rates come from `_rates`; the result is
+        s + h/6 (k1 + 2 k2 + 2 k3 + k4), each sum in that order.
+        """
+        x, vx, y, vy, z, vz, phi, phid, theta, thetad, psi, psid, o1, o2, o3, o4 = s
         if self.time_constant == 0:
-            s = s[:12] + [float(c) for c in cmd]
-        f = self._derivative
-        k1 = f(s, cmd)
-        k2 = f([a + 0.5 * h * b for a, b in zip(s, k1)], cmd)
-        k3 = f([a + 0.5 * h * b for a, b in zip(s, k2)], cmd)
-        k4 = f([a + h * b for a, b in zip(s, k3)], cmd)
+            o1, o2, o3, o4 = cmd           # no lag: the rotors are at the command
+        rates = self._rates
+        half_h = 0.5 * h
+        # Stage 1, at s.
+        (xdd1, ydd1, zdd1, phidd1, thetadd1, psidd1, od1_1, od2_1, od3_1, od4_1) = rates(
+            vx, vy, vz, phi, phid, theta, thetad, psi, psid, o1, o2, o3, o4, cmd)
+        # Stage 2, at s + h/2 k1.
+        vx2, vy2, vz2 = vx + half_h * xdd1, vy + half_h * ydd1, vz + half_h * zdd1
+        phi2, phid2 = phi + half_h * phid, phid + half_h * phidd1
+        theta2, thetad2 = theta + half_h * thetad, thetad + half_h * thetadd1
+        psi2, psid2 = psi + half_h * psid, psid + half_h * psidd1
+        (xdd2, ydd2, zdd2, phidd2, thetadd2, psidd2, od1_2, od2_2, od3_2, od4_2) = rates(
+            vx2, vy2, vz2, phi2, phid2, theta2, thetad2, psi2, psid2,
+            o1 + half_h * od1_1, o2 + half_h * od2_1, o3 + half_h * od3_1, o4 + half_h * od4_1,
+            cmd)
+        # Stage 3, at s + h/2 k2.
+        vx3, vy3, vz3 = vx + half_h * xdd2, vy + half_h * ydd2, vz + half_h * zdd2
+        phi3, phid3 = phi + half_h * phid2, phid + half_h * phidd2
+        theta3, thetad3 = theta + half_h * thetad2, thetad + half_h * thetadd2
+        psi3, psid3 = psi + half_h * psid2, psid + half_h * psidd2
+        (xdd3, ydd3, zdd3, phidd3, thetadd3, psidd3, od1_3, od2_3, od3_3, od4_3) = rates(
+            vx3, vy3, vz3, phi3, phid3, theta3, thetad3, psi3, psid3,
+            o1 + half_h * od1_2, o2 + half_h * od2_2, o3 + half_h * od3_2, o4 + half_h * od4_2,
+            cmd)
+        # Stage 4, at s + h k3.
+        vx4, vy4, vz4 = vx + h * xdd3, vy + h * ydd3, vz + h * zdd3
+        phi4, phid4 = phi + h * phid3, phid + h * phidd3
+        theta4, thetad4 = theta + h * thetad3, thetad + h * thetadd3
+        psi4, psid4 = psi + h * psid3, psid + h * psidd3
+        (xdd4, ydd4, zdd4, phidd4, thetadd4, psidd4, od1_4, od2_4, od3_4, od4_4) = rates(
+            vx4, vy4, vz4, phi4, phid4, theta4, thetad4, psi4, psid4,
+            o1 + h * od1_3, o2 + h * od2_3, o3 + h * od3_3, o4 + h * od4_3,
+            cmd)
         h6 = h / 6.0
-        return [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        return [x + h6 * (vx + 2.0 * vx2 + 2.0 * vx3 + vx4),
+                vx + h6 * (xdd1 + 2.0 * xdd2 + 2.0 * xdd3 + xdd4),
+                y + h6 * (vy + 2.0 * vy2 + 2.0 * vy3 + vy4),
+                vy + h6 * (ydd1 + 2.0 * ydd2 + 2.0 * ydd3 + ydd4),
+                z + h6 * (vz + 2.0 * vz2 + 2.0 * vz3 + vz4),
+                vz + h6 * (zdd1 + 2.0 * zdd2 + 2.0 * zdd3 + zdd4),
+                phi + h6 * (phid + 2.0 * phid2 + 2.0 * phid3 + phid4),
+                phid + h6 * (phidd1 + 2.0 * phidd2 + 2.0 * phidd3 + phidd4),
+                theta + h6 * (thetad + 2.0 * thetad2 + 2.0 * thetad3 + thetad4),
+                thetad + h6 * (thetadd1 + 2.0 * thetadd2 + 2.0 * thetadd3 + thetadd4),
+                psi + h6 * (psid + 2.0 * psid2 + 2.0 * psid3 + psid4),
+                psid + h6 * (psidd1 + 2.0 * psidd2 + 2.0 * psidd3 + psidd4),
+                o1 + h6 * (od1_1 + 2.0 * od1_2 + 2.0 * od1_3 + od1_4),
+                o2 + h6 * (od2_1 + 2.0 * od2_2 + 2.0 * od2_3 + od2_4),
+                o3 + h6 * (od3_1 + 2.0 * od3_2 + 2.0 * od3_3 + od3_4),
+                o4 + h6 * (od4_1 + 2.0 * od4_2 + 2.0 * od4_3 + od4_4)]
 
     @staticmethod
     def _ground_contact(s):
@@ -233,30 +350,36 @@ class Plant:
             s[7] = s[9] = s[11] = 0.0             # no rotation
 
     def _check_envelope(self, s) -> str | None:
-        if not all(math.isfinite(v) for v in s):
+        if not _all_finite(s):
             return 'state is not finite'
         env = self.envelope
-        tilt = math.acos(max(-1.0, min(1.0, math.cos(s[6]) * math.cos(s[8]))))
-        if tilt > float(env['max_tilt_rad']):
+        cos_tilt = math.cos(s[6]) * math.cos(s[8])
+        tilt = math.acos(-1.0 if cos_tilt < -1.0 else (1.0 if cos_tilt > 1.0 else cos_tilt))
+        if tilt > self._max_tilt:
             return f"tilt {tilt:.3f} rad exceeds plant.envelope.max_tilt_rad = {env['max_tilt_rad']}"
         distance = math.sqrt(s[0] ** 2 + s[2] ** 2 + s[4] ** 2)
-        if distance > float(env['max_distance_m']):
+        if distance > self._max_distance:
             return (f"distance {distance:.1f} m exceeds plant.envelope.max_distance_m = "
                     f"{env['max_distance_m']}")
         speed = math.sqrt(s[1] ** 2 + s[3] ** 2 + s[5] ** 2)
-        if speed > float(env['max_speed_mps']):
+        if speed > self._max_speed:
             return f"speed {speed:.1f} m/s exceeds plant.envelope.max_speed_mps = {env['max_speed_mps']}"
         return None
 
     def _sample(self, violation) -> PlantSample:
-        state = np.array(self._state[:12])
-        y = state[list(MEASURED_INDICES)]
+        s = self._state
+        x, _, y, _, z, _, phi, _, theta, _, psi, _, o1, o2, o3, o4 = s
         if self.noise is not None:
-            y = y + self.noise.sample(self.k)
-        omega = np.array(self._state[12:])
-        return PlantSample(k=self.k, state=state, measurement=y, wind=np.array(self._wind),
-                           rotor_speeds=omega, thrusts=rotor_thrusts(omega, self.params),
-                           violation=violation)
+            # y = C x + noise, eq. (8): the measured entries are (x, y, z, phi, theta, psi).
+            n1, n2, n3, n4, n5, n6 = self.noise.sample_values(self.k)
+            measurement = [x + n1, y + n2, z + n3, phi + n4, theta + n5, psi + n6]
+        else:
+            measurement = [x, y, z, phi, theta, psi]
+        b = self.params.b
+        return PlantSample(self.k, np.array(s[:12]), np.array(measurement), np.array(self._wind),
+                           np.array(s[12:]),
+                           np.array([b * (o1 * o1), b * (o2 * o2), b * (o3 * o3), b * (o4 * o4)]),
+                           violation)
 
 
 __all__ = ['Plant', 'PlantSample', 'Actuator', 'steps_for']

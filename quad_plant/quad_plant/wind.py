@@ -299,6 +299,11 @@ class DrydenGust:
         self._rotation = np.array([[-s, c, 0.0],
                                    [-c, -s, 0.0],
                                    [0.0, 0.0, 1.0]])   # columns: u, v, w directions in ENU
+        # step_values(): b1, a1 of u; b1, a1, b2, a2 of v and of w; sigma; the rotation.
+        (bu, au), (bv, av), (bw, aw) = self._coefficient_lists
+        self._step_constants = (bu[1], au[1], bv[1], av[1], bv[2], av[2],
+                                bw[1], aw[1], bw[2], aw[2], *self._sigma_tuple,
+                                *self._downwind, *self._lateral)
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -313,21 +318,24 @@ class DrydenGust:
 
     def step(self) -> np.ndarray:
         """Gust velocity (east, north, up) in m/s at the current step; advance one dt."""
+        return np.array(self.step_values())
+
+    def step_values(self) -> tuple:
+        """As `step`, as a tuple of three Python floats (the same numbers; no array is made)."""
         nu, nv, nw = self._rng.standard_normal(3).tolist()
-        (bu, au), (bv, av), (bw, aw) = self._coefficient_lists
+        (bu1, au1, bv1, av1, bv2, av2, bw1, aw1, bw2, aw2,
+         su, sv, sw, de, dn, le, ln) = self._step_constants
         # Transposed direct form II, the exact operation order of scipy.signal.lfilter.
         yu = self._z_u
-        self._z_u = nu * bu[1] - yu * au[1]
+        self._z_u = nu * bu1 - yu * au1
         yv = self._z_v0
-        self._z_v0 = self._z_v1 + nv * bv[1] - yv * av[1]
-        self._z_v1 = nv * bv[2] - yv * av[2]
+        self._z_v0 = self._z_v1 + nv * bv1 - yv * av1
+        self._z_v1 = nv * bv2 - yv * av2
         yw = self._z_w0
-        self._z_w0 = self._z_w1 + nw * bw[1] - yw * aw[1]
-        self._z_w1 = nw * bw[2] - yw * aw[2]
-        su, sv, sw = self._sigma_tuple
+        self._z_w0 = self._z_w1 + nw * bw1 - yw * aw1
+        self._z_w1 = nw * bw2 - yw * aw2
         u, v, w = su * yu, sv * yv, sw * yw
-        (de, dn), (le, ln) = self._downwind, self._lateral
-        return np.array([de * u + le * v, dn * u + ln * v, w])
+        return (de * u + le * v, dn * u + ln * v, w)
 
     def sample(self, n: int) -> np.ndarray:
         """The next n gust velocities, shape (n, 3): exactly the values of n ``step()`` calls."""

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_plant.angles import wrap_angle_error
-from quad_plant.mixing import gyro_speed, mix, unmix
+from quad_plant.mixing import gyro_speed, mix_values, unmix_values
 from quad_plant.params import VehicleParams, package_defaults, vehicle_params
 
 from .reference import Reference
@@ -93,6 +93,14 @@ class SlidingModeController:
         self.reference = Reference(config['reference'])
         cutoff = float(config['attitude_ref_filter_hz'])
         self._diff = [FilteredDifferentiator(cutoff, dt) for _ in range(4)]
+        # Constants of the control law, computed once (each as eq. (36) groups it).
+        self._min_tilt_cos = math.cos(self.max_tilt) ** 2
+        self._sin_max_tilt = math.sin(self.max_tilt)
+        p = model
+        self._attitude_constants = (p.Ix, p.Iy, p.Iz, p.arm_length,
+                                    p.Ix / p.arm_length, p.Iy / p.arm_length,
+                                    p.Iy - p.Iz, p.Iz - p.Ix, p.Ix - p.Iy,
+                                    p.rotor_inertia / p.Ix, p.rotor_inertia / p.Iy)
         self.reset()
 
     @staticmethod
@@ -109,76 +117,109 @@ class SlidingModeController:
             d.reset()
         self.last_rotor_cmd = np.full(4, self.model.hover_rotor_speed)
 
+    @property
+    def last_rotor_cmd(self) -> np.ndarray:
+        """The previous rotor command; Omega of eq. (1) for U2, U3 comes from it."""
+        return self._last_rotor_cmd
+
+    @last_rotor_cmd.setter
+    def last_rotor_cmd(self, rotor_cmd) -> None:
+        self._last_rotor_cmd = rotor_cmd
+        self._gyro = gyro_speed(rotor_cmd)
+
     def step(self, t: float, x_hat) -> ControlOutput:
         """u_k from the estimate of t_k. Updates the integrators (one Euler step)."""
         m, g = self.model.mass, self.model.gravity
         p = self.model
-        x = [float(v) for v in x_hat]
+        if isinstance(x_hat, np.ndarray) and x_hat.dtype == np.float64 and x_hat.ndim == 1:
+            x = x_hat.tolist()
+        else:
+            x = [float(v) for v in x_hat]
         ref = self.reference.at(t)
         kp, kd, ks, pb = self.kp, self.kd, self.ks, self.boundary
+        integral, dt = self.integral, self.dt
+        (x_d, y_d, z_d), (xdot_d, ydot_d, zdot_d) = ref.position, ref.velocity
+        xdd_d, ydd_d, zdd_d = ref.acceleration
 
-        def surface(i, e, edot):
-            self.integral[i] += e * self.dt
-            return edot + kd[i] * e + kp[i] * self.integral[i]
-
+        # Each channel i: e, edot of eq. (31); int e (one Euler step) and the surface
+        # s = edot + kd e + kp int e of eq. (30), (35); sat(s / p) of eq. (34).
         # Altitude (k = 5).
-        e5 = ref.position[2] - x[4]
-        ed5 = ref.velocity[2] - x[5]
-        s5 = surface(2, e5, ed5)
-        tilt_cos = max(math.cos(x[6]) * math.cos(x[8]), math.cos(self.max_tilt) ** 2)
-        U1 = m / tilt_cos * (g + ref.acceleration[2] + kd[2] * ed5 + kp[2] * e5
-                             + ks[2] * sat(s5, pb[2]))
-        U1 = max(U1, 0.0)
+        e5 = z_d - x[4]
+        ed5 = zdot_d - x[5]
+        integral[2] += e5 * dt
+        s5 = ed5 + kd[2] * e5 + kp[2] * integral[2]
+        tilt_cos = math.cos(x[6]) * math.cos(x[8])
+        if self._min_tilt_cos > tilt_cos:              # max(tilt_cos, cos(max_tilt)^2)
+            tilt_cos = self._min_tilt_cos
+        U1 = m / tilt_cos * (g + zdd_d + kd[2] * ed5 + kp[2] * e5 + ks[2] * sat(s5, pb[2]))
+        if 0.0 > U1:                                   # max(U1, 0)
+            U1 = 0.0
 
         # X-Y outer loop (k = 1, 3) -> desired roll and pitch.
-        accel = []
-        for i, (pi_, vi) in enumerate(((0, 1), (2, 3))):
-            e = ref.position[i] - x[pi_]
-            ed = ref.velocity[i] - x[vi]
-            s = surface(i, e, ed)
-            accel.append(ref.acceleration[i] + kd[i] * ed + kp[i] * e + ks[i] * sat(s, pb[i]))
+        e1 = x_d - x[0]
+        ed1 = xdot_d - x[1]
+        integral[0] += e1 * dt
+        s1 = ed1 + kd[0] * e1 + kp[0] * integral[0]
+        accel_x = xdd_d + kd[0] * ed1 + kp[0] * e1 + ks[0] * sat(s1, pb[0])
+        e3 = y_d - x[2]
+        ed3 = ydot_d - x[3]
+        integral[1] += e3 * dt
+        s3 = ed3 + kd[1] * e3 + kp[1] * integral[1]
+        accel_y = ydd_d + kd[1] * ed3 + kp[1] * e3 + ks[1] * sat(s3, pb[1])
         psi_d = ref.yaw
         if U1 > 1e-9:
-            ux, uy = m * accel[0] / U1, m * accel[1] / U1
+            ux, uy = m * accel_x / U1, m * accel_y / U1
         else:
             ux = uy = 0.0
         # Total tilt = asin(|(ux, uy)|): scaling the horizontal command to sin(max_tilt)
         # bounds the combined tilt, not each angle separately.
-        lim = math.sin(self.max_tilt)
+        lim = self._sin_max_tilt
         norm = math.hypot(ux, uy)
         if norm > lim:
             ux, uy = ux * lim / norm, uy * lim / norm
-        phi_d = math.asin(ux * math.sin(psi_d) - uy * math.cos(psi_d))
-        arg = (ux * math.cos(psi_d) + uy * math.sin(psi_d)) / math.cos(phi_d)
-        theta_d = math.asin(max(-1.0, min(1.0, arg)))
-        phid_d = self._diff[0](phi_d)
-        phidd_d = self._diff[1](phid_d)
-        thetad_d = self._diff[2](theta_d)
-        thetadd_d = self._diff[3](thetad_d)
+        sin_psi_d, cos_psi_d = math.sin(psi_d), math.cos(psi_d)
+        phi_d = math.asin(ux * sin_psi_d - uy * cos_psi_d)
+        arg = (ux * cos_psi_d + uy * sin_psi_d) / math.cos(phi_d)
+        # max(-1, min(1, arg)), NaN included (min(1, NaN) is 1).
+        arg = arg if arg < 1.0 else 1.0
+        theta_d = math.asin(arg if arg > -1.0 else -1.0)
+        diff = self._diff
+        phid_d = diff[0](phi_d)
+        phidd_d = diff[1](phid_d)
+        thetad_d = diff[2](theta_d)
+        thetadd_d = diff[3](thetad_d)
 
-        gyro = gyro_speed(self.last_rotor_cmd)
-        Ix, Iy, Iz, Jr, l = p.Ix, p.Iy, p.Iz, p.rotor_inertia, p.arm_length
-
-        def attitude(i, angle_d, rate_d, accel_d, angle, rate, wrap_error=False):
-            e = angle_d - angle
-            if wrap_error:
-                e = wrap_angle_error(e)
-            ed = rate_d - rate
-            s = surface(i, e, ed)
-            return accel_d + kd[i] * ed + ks[i] * sat(s, pb[i]) + kp[i] * e
-
-        U2 = Ix / l * (-x[9] * x[11] * (Iy - Iz) / Ix + Jr / Ix * x[9] * gyro
-                       + attitude(3, phi_d, phid_d, phidd_d, x[6], x[7]))
-        U3 = Iy / l * (-x[7] * x[11] * (Iz - Ix) / Iy + Jr / Iy * x[7] * gyro
-                       + attitude(4, theta_d, thetad_d, thetadd_d, x[8], x[9]))
-        U4 = Iz * (-x[7] * x[9] * (Ix - Iy) / Iz
-                   + attitude(5, psi_d, ref.yaw_rate, ref.yaw_acceleration, x[10], x[11], True))
+        # Attitude (k = 7, 9, 11): eq. (36) with the desired angle accelerations plus
+        # kd edot + ks sat(s) + kp e of each channel.
+        gyro = self._gyro
+        (Ix, Iy, Iz, l, Ix_over_l, Iy_over_l, Iy_minus_Iz, Iz_minus_Ix, Ix_minus_Iy,
+         Jr_over_Ix, Jr_over_Iy) = self._attitude_constants
+        e7 = phi_d - x[6]
+        ed7 = phid_d - x[7]
+        integral[3] += e7 * dt
+        s7 = ed7 + kd[3] * e7 + kp[3] * integral[3]
+        U2 = Ix_over_l * (-x[9] * x[11] * Iy_minus_Iz / Ix + Jr_over_Ix * x[9] * gyro
+                          + (phidd_d + kd[3] * ed7 + ks[3] * sat(s7, pb[3]) + kp[3] * e7))
+        e9 = theta_d - x[8]
+        ed9 = thetad_d - x[9]
+        integral[4] += e9 * dt
+        s9 = ed9 + kd[4] * e9 + kp[4] * integral[4]
+        U3 = Iy_over_l * (-x[7] * x[11] * Iz_minus_Ix / Iy + Jr_over_Iy * x[7] * gyro
+                          + (thetadd_d + kd[4] * ed9 + ks[4] * sat(s9, pb[4]) + kp[4] * e9))
+        e11 = wrap_angle_error(psi_d - x[10])
+        ed11 = ref.yaw_rate - x[11]
+        integral[5] += e11 * dt
+        s11 = ed11 + kd[5] * e11 + kp[5] * integral[5]
+        U4 = Iz * (-x[7] * x[9] * Ix_minus_Iy / Iz
+                   + (ref.yaw_acceleration + kd[5] * ed11 + ks[5] * sat(s11, pb[5])
+                      + kp[5] * e11))
         if self.yaw_torque_over_l:
             U4 /= l
 
-        rotor_cmd = unmix((U1, U2, U3, U4), p)
-        self.last_rotor_cmd = rotor_cmd
-        reference = np.array([ref.position[0], ref.velocity[0], ref.position[1], ref.velocity[1],
-                              ref.position[2], ref.velocity[2], phi_d, phid_d, theta_d, thetad_d,
-                              psi_d, ref.yaw_rate])
-        return ControlOutput(U=mix(rotor_cmd, p), rotor_cmd=rotor_cmd, reference=reference)
+        o1, o2, o3, o4 = unmix_values(U1, U2, U3, U4, p)
+        rotor_cmd = np.array([o1, o2, o3, o4])
+        self._last_rotor_cmd = rotor_cmd
+        self._gyro = o1 - o2 + o3 - o4                # gyro_speed(rotor_cmd)
+        reference = np.array([x_d, xdot_d, y_d, ydot_d, z_d, zdot_d, phi_d, phid_d,
+                              theta_d, thetad_d, psi_d, ref.yaw_rate])
+        return ControlOutput(np.array(mix_values(o1, o2, o3, o4, p)), rotor_cmd, reference)

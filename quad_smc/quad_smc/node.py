@@ -14,28 +14,18 @@ it just computed) and `max_lag_steps` over the flight; a `switch` event names th
 """
 from __future__ import annotations
 
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
+from quad_msgs_py import wire as W
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import rotor_thrusts
 
 from .controller import SlidingModeController, controller_model
 from .selector import Event, FeedbackSelector
-
-
-def _estimate_state(data: bytes):
-    """Paper-order state of a serialized estimate (Odometry); MessageError if unusable."""
-    try:
-        msg = deserialize_message(data, Odometry)
-    except Exception as exc:  # noqa: BLE001 - whatever the CDR layer raises, it is bad input
-        raise C.MessageError(f'undecodable estimate: {exc}') from None
-    return C.odometry_to_state(msg)
 
 
 class ControllerNode(QuadNode):
@@ -101,7 +91,7 @@ class ControllerNode(QuadNode):
 
     def decode_estimate(self, name: str, stamp: int, data: bytes):
         """The selector's decode: None (after a `bad_input` event) if unusable."""
-        return self.decode(_estimate_state, data, stamp, f'estimate of {name}')
+        return self.decode(W.decode_odometry, data, stamp, f'estimate of {name}')
 
     def on_set_parameters(self, params):
         for param in params:
@@ -136,10 +126,10 @@ class ControllerNode(QuadNode):
             k, stamp = decision.step, decision.stamp
             self._last_stamp_ns = stamp
             out = self.core.step(k / self.rate_hz, decision.estimate)
-            self.pub_rotor_cmd.publish(C.rotors_to_joint_state(
+            self.pub_rotor_cmd.publish(W.encode_rotors(
                 out.rotor_cmd, rotor_thrusts(out.rotor_cmd, self.core.model), stamp))
-            self.pub_control.publish(C.control_to_wrench(out.U, stamp))
-            self.pub_reference.publish(C.state_to_odometry(out.reference, stamp))
+            self.pub_control.publish(W.encode_control(out.U, stamp))
+            self.pub_reference.publish(W.encode_odometry(out.reference, stamp))
             if self.clock_step is not None:
                 self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))
             if k % int(round(self.rate_hz)) == 0:

@@ -161,7 +161,14 @@ def test_bench_reports_every_ratio():
     assert all(v > 0 for v in throughput.values())
     assert summary.pop('scoring_over_rosbags') > 0
     assert set(costs) == {'mlnn', 'shlnn', 'ekf', 'smo'} and all(v > 0 for v in costs.values())
-    assert set(summary) == {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf'}
-    assert all(v > 0 for v in summary.values())
+    goals = summary.pop('goals')
+    assert goals and all(isinstance(v, bool) for v in goals.values())
+    scalars = {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf', 'graph_default_rtf'}
+    tables = {'inprocess', 'numerics_us_per_step', 'ring_rtf', 'counts_per_step',
+              'graph_over_ring', 'quad_fly', 'realtime'}
+    assert set(summary) == scalars | tables
+    assert all(summary[k] > 0 for k in scalars)
+    assert all(v > 0 for v in summary['ring_rtf'].values())
+    assert all(v > 0 for v in summary['numerics_us_per_step'].values())
     assert proc.stdout.count('observer core cost') == 4
     assert proc.stdout.count('added observer node') == 2

@@ -154,16 +154,28 @@ def test_error_data_is_truth_minus_estimate_from_the_independent_reader(specs, b
     assert max(np.max(np.abs(ax['lines']['smo'][1])) for ax in errors) > 1e-3
 
 
-def test_long_series_are_thinned_every_kth_sample_and_say_so(bag):
+def test_long_series_keep_each_buckets_min_and_max_and_say_so(bag):
     figs = P.build_figures(FlightData(bag), max_points=100)
     spec = P.figure_spec(figs['states'])
-    assert P.stride(1000, 100) == 10
-    assert '1 of every 10 samples (20 Hz of 200 Hz)' in spec['title']
-    t, _ = spec['axes'][0]['lines']['truth']
-    np.testing.assert_allclose(t, np.arange(0, 1000, 10) / RATE_HZ, atol=1e-12)
+    assert P.bucket_size(1000, 100) == 20
+    assert P.bucket_size(1000, 1000) == 1
+    assert 'min and max of every 20 samples (100 ms buckets at 200 Hz)' in spec['title']
     full = P.figure_spec(P.build_figures(FlightData(bag))['states'])
-    np.testing.assert_array_equal(spec['axes'][2]['lines']['ekf'][1],
-                                  full['axes'][2]['lines']['ekf'][1][::10])
+    assert 'every sample' in full['title']
+    for axis, axis_full in zip(spec['axes'], full['axes']):
+        for name, (t, y) in axis['lines'].items():
+            t_full, y_full = axis_full['lines'][name]
+            assert len(t) <= 100
+            # every plotted point is a sample of the full series ...
+            steps = np.round(np.asarray(t) * RATE_HZ).astype(int)
+            index = {s: i for i, s in enumerate(np.round(np.asarray(t_full) * RATE_HZ).astype(int))}
+            np.testing.assert_array_equal(np.asarray(y), np.asarray(y_full)[[index[s] for s in steps]])
+            # ... and each bucket's extremes are among them
+            buckets = np.round(np.asarray(t_full) * RATE_HZ).astype(int) // 20
+            for b in np.unique(buckets):
+                values = np.asarray(y_full)[buckets == b]
+                kept = np.asarray(y)[steps // 20 == b]
+                assert np.nanmax(values) in kept and np.nanmin(values) in kept
 
 
 def _filtered_bag(src, dst, drop):

@@ -9,13 +9,13 @@ and the step order checked by a quad_plant.barrier.LockstepBarrier, on a wall cl
 engine's own that stands still except to let a wait of the graph run out (the controller's
 fallback on a feedback observer that published no estimate for step k).
 
-Every value that crosses a topic in the graph crosses it here too: it is converted to its
-ROS message by quad_msgs_py.convert and read back by the converter the receiving node uses
-(measurement, control, estimates, rotor commands, truth for the oracle), so the numbers are
-the graph's (the round trips are not exact: Euler angles pass through quaternions, rates
-through the body frame). With `bag_dir`, the messages are also serialized and written to a
-bag of the recorder's format (same topics, QoS metadata, log times and quad_run record), so
-`quad score` treats both engines' bags alike.
+Every value that crosses a topic in the graph crosses it here too: it is serialized by the
+wire codecs the sending node uses (quad_msgs_py.wire) and read back by the decoder the
+receiving node uses (measurement, control, estimates, rotor commands, truth for the oracle),
+so the numbers are the graph's (the round trips are not exact: Euler angles pass through
+quaternions, rates through the body frame). With `bag_dir`, the serialized messages are
+also written to a bag of the recorder's format (same topics, QoS metadata, log times and
+quad_run record), so `quad score` treats both engines' bags alike.
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ import numpy as np
 from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
 from quad_msgs_py import topics as T
+from quad_msgs_py import wire as W
 from quad_msgs_py.graph import active_observers
 from quad_observers.host import ObserverHost
 from quad_observers.registry import load_class, observer_config
@@ -54,36 +55,40 @@ class FlightRecord:
 
 
 class _Wire:
-    """Messages as the graph sends them; optionally written to a bag as the recorder does."""
+    """Serialized messages as the graph sends them; optionally written to a bag as the
+    recorder does."""
 
     def __init__(self, cfg: dict, bag_dir, on_message=None):
         self.writer = None
         self.on_message = on_message
         if bag_dir is not None:
-            from rclpy.serialization import serialize_message
-
             from quad_msgs_py.qos import offered_qos_yaml, qos_for
 
             from ..record.bag import BagWriter
             from ..runinfo import quad_run_record, run_metadata
-            self.serialize = serialize_message
             self.writer = BagWriter(bag_dir)
             self.writer.add_metadata('quad_run', quad_run_record(run_metadata(cfg)))
             for topic, type_name in T.recorded_topics(active_observers(cfg)):
                 self.writer.add_topic(topic, type_name, offered_qos_yaml(qos_for(topic)))
 
-    def send(self, topic: str, msg, stamp: int):
+    def send(self, topic: str, data: bytes, stamp: int) -> bytes:
         if self.writer is not None:
-            self.writer.write(topic, self.serialize(msg), stamp, stamp)
+            self.writer.write(topic, data, stamp, stamp)
         if self.on_message is not None:
-            self.on_message(topic, msg, stamp)
-        return msg
+            self.on_message(topic, data, stamp)
+        return data
+
+    def send_message(self, topic: str, msg, stamp: int):
+        """A message the wire codecs do not cover (feedback, diagnostics): rclpy serializes."""
+        if self.writer is not None or self.on_message is not None:
+            from rclpy.serialization import serialize_message
+            self.send(topic, serialize_message(msg), stamp)
 
     def event(self, node: str, kind: str, stamp: int, detail: str):
         """An event as the node would publish it on /diagnostics."""
         if self.writer is not None or self.on_message is not None:
             status = D.event_status(node, kind, stamp, detail)
-            self.send(T.DIAGNOSTICS, D.diagnostic_array(stamp, [status]), stamp)
+            self.send_message(T.DIAGNOSTICS, D.diagnostic_array(stamp, [status]), stamp)
 
     def close(self):
         if self.writer is not None:
@@ -104,8 +109,9 @@ class _Clock:
 
 
 def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
-    """Fly one flight. bag_dir: write the bag there. on_message(topic, msg, stamp_ns): called
-    with every message the graph would send (what the recorder would write), in order."""
+    """Fly one flight. bag_dir: write the bag there. on_message(topic, data, stamp_ns): called
+    with every message the graph would send, serialized (the bytes the recorder would
+    write), in order."""
     from std_msgs.msg import String
     run, ctrl = cfg['run'], cfg['controller']
     rate = float(run['rate_hz'])
@@ -126,7 +132,8 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
     barrier = LockstepBarrier(names, run['timeout_s'], run['startup_timeout_s'],
                               run['recorder_window_steps'], clock=clock)
     wire = _Wire(cfg, bag_dir, on_message)
-    wire.send(T.FEEDBACK, String(data=selector.feedback), 0)
+    topics = {name: T.estimate_topic(name) for name in names}
+    wire.send_message(T.FEEDBACK, String(data=selector.feedback), 0)
 
     u_prev = None                       # the control of the step before
     noise_variance = plant.noise_variance
@@ -141,14 +148,15 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
         for k in range(n_steps):
             stamp = C.stamp_ns(k, rate)
             # plant -> observers, recorder
-            y = C.msg_to_measurement(wire.send(
-                T.MEASUREMENT, C.measurement_to_msg(sample.measurement, stamp, noise_variance), stamp))
-            truth = C.odometry_to_state(wire.send(T.TRUTH, C.state_to_odometry(sample.state, stamp),
-                                                  stamp))
-            wire.send(T.WIND, C.wind_to_msg(sample.wind, stamp), stamp)
-            wire.send(T.ROTOR_SPEEDS, C.rotors_to_joint_state(sample.rotor_speeds, sample.thrusts,
-                                                              stamp), stamp)
-            wire.send(T.CLOCK, C.clock_msg(stamp), stamp)
+            y = W.decode_measurement(wire.send(
+                T.MEASUREMENT, W.encode_measurement(sample.measurement, stamp, noise_variance),
+                stamp))
+            truth = W.decode_odometry(wire.send(T.TRUTH, W.encode_odometry(sample.state, stamp),
+                                                stamp))
+            wire.send(T.WIND, W.encode_wind(sample.wind, stamp), stamp)
+            wire.send(T.ROTOR_SPEEDS, W.encode_rotors(sample.rotor_speeds, sample.thrusts, stamp),
+                      stamp)
+            wire.send(T.CLOCK, W.encode_clock(stamp), stamp)
             barrier.published(k)
             # observers -> controller, recorder
             estimates = {}
@@ -166,8 +174,8 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
                     # The node does not publish it; the controller falls back (below).
                     estimates[name] = np.full(12, np.nan)
                     continue
-                estimates[name] = C.odometry_to_state(wire.send(
-                    T.estimate_topic(name), C.state_to_odometry(result.estimate, stamp), stamp))
+                estimates[name] = W.decode_odometry(wire.send(
+                    topics[name], W.encode_odometry(result.estimate, stamp), stamp))
                 selector.offer(name, k, stamp, estimates[name])
             # controller -> plant, observers, recorder
             decision = selector.decide()
@@ -179,18 +187,17 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
                     decision = selector.check()
                     if decision is None:
                         raise RuntimeError(f'no observer has a finite estimate at step {k}')
-                wire.send(T.FEEDBACK, String(data=decision.feedback), stamp)
+                wire.send_message(T.FEEDBACK, String(data=decision.feedback), stamp)
                 events.append((k, CONTROLLER, decision.kind, decision.detail))
                 wire.event(CONTROLLER, decision.kind, stamp, decision.detail)
                 decision = selector.decide()
             out = controller.step(k / rate, decision.estimate)      # t_k as the node does
-            cmd = C.joint_state_to_rotors(wire.send(T.ROTOR_CMD, C.rotors_to_joint_state(
+            cmd = W.decode_rotors(wire.send(T.ROTOR_CMD, W.encode_rotors(
                 out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model), stamp), stamp))
             barrier.delivered(CONTROLLER, k)
-            control = C.wrench_to_control(wire.send(T.CONTROL, C.control_to_wrench(out.U, stamp),
-                                                    stamp))
-            reference = C.odometry_to_state(wire.send(
-                T.REFERENCE, C.state_to_odometry(out.reference, stamp), stamp))
+            control = W.decode_control(wire.send(T.CONTROL, W.encode_control(out.U, stamp), stamp))
+            reference = W.decode_odometry(wire.send(
+                T.REFERENCE, W.encode_odometry(out.reference, stamp), stamp))
             for key, value in (('truth', truth), ('measurement', y), ('wind', sample.wind),
                                ('rotor_speeds', sample.rotor_speeds), ('rotor_cmd', cmd),
                                ('control', control), ('reference', reference)):

@@ -9,6 +9,15 @@ score a bag against the time rosbags alone needs to read it, and sweep throughpu
 engines on 1 and 2 Dask workers (LocalCluster on 127.0.0.1), and the fault latencies:
 wall time from a SIGKILL of the feedback observer to the controller's fallback and to the
 plant's lockstep timeout, against their configured timeouts (`quad bench --faults` alone).
+Issue 12 adds the floors beside each measurement, measured in the same invocation: the bare
+lockstep ring (quad_bringup.evaluate.ring: the graph's processes doing only the graph's
+publishes and takes per step, empty payloads) for the SMO graph and the default
+four-observer graph, with the count table; the graph's lockstep real-time factor for both
+as a fraction of its ring; the in-process engine with and without a bag (SMO alone, all
+four observers); the whole `quad fly` (scoring and plots) against real time; a realtime
+flight's late commands; the plant's and the controller's step costs beside the observers';
+and each goal of the issue next to its measurement ("met" / "not met"). `--only` picks
+sections (SECTIONS).
 Nothing here is asserted; tests never assert speed.
 """
 from __future__ import annotations
@@ -265,71 +274,374 @@ def fault_rows(reps: int) -> list:
     return rows
 
 
+def numerics_costs(cfg: dict, seconds: float) -> dict:
+    """Microseconds per step of the plant core (Plant.step: actuator, RK4 substeps, wind,
+    noise) and the controller core (SlidingModeController.step), measured as observer_costs
+    is: replayed on one recorded in-process flight (its rotor commands, the SMO's
+    estimates), the numerics alone, no messages."""
+    from quad_plant.params import initial_rotor_speeds
+    from quad_plant.plant import Plant
+    from quad_smc.controller import SlidingModeController, controller_model
+
+    from ..engine.inprocess import fly
+    flight_cfg = copy.deepcopy(cfg)
+    flight_cfg['run'].update(duration_s=seconds, observers=['smo'], truth_oracle=False)
+    flight_cfg['controller']['feedback'] = 'smo'
+    record = fly(flight_cfg)
+    rate = float(cfg['run']['rate_hz'])
+    plant = Plant(flight_cfg)
+    plant.reset(initial_rotor_speeds(flight_cfg))
+    commands = list(record.rotor_cmd)
+    t0 = time.perf_counter()
+    for cmd in commands[:-1]:
+        plant.step(cmd)
+    plant_us = (time.perf_counter() - t0) / max(len(commands) - 1, 1) * 1e6
+    controller = SlidingModeController(flight_cfg['controller'], controller_model(flight_cfg),
+                                       1.0 / rate)
+    estimates = list(record.estimates['smo'])
+    t0 = time.perf_counter()
+    for k, x_hat in enumerate(estimates):
+        controller.step(k / rate, x_hat)
+    controller_us = (time.perf_counter() - t0) / len(estimates) * 1e6
+    return {'plant': plant_us, 'controller': controller_us}
+
+
+def inprocess_bag_rtf(cfg: dict) -> float:
+    """The in-process engine's real-time factor writing the recorder's bag."""
+    from ..engine.inprocess import fly
+    with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
+        t0 = time.perf_counter()
+        fly(cfg, Path(tmp) / 'flight')
+        return cfg['run']['duration_s'] / (time.perf_counter() - t0)
+
+
+def _fly_argv(out: Path, duration_s: float, realtime: bool = False) -> list:
+    argv = [sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet', '--out', str(out),
+            '--duration', str(duration_s)]
+    return argv + (['--realtime'] if realtime else [])
+
+
+def _parse_flight_line(stderr: str) -> tuple[float | None, float | None]:
+    """(sim s, wall s) from `quad fly`'s last line ('... X sim s in Y wall s ...')."""
+    import re
+    m = re.search(r'([0-9.]+) sim s in ([0-9.]+) wall s', stderr)
+    return (float(m.group(1)), float(m.group(2))) if m else (None, None)
+
+
+def quad_fly_timing(duration_s: float) -> dict:
+    """The whole `quad fly` of the default graph (a new process: imports, start-up, the
+    flight, scoring, plots, the table), wall seconds from spawn to exit; start-up = spawn
+    to the launcher writing the flight's DDS graph (at the recorder's first progress, the
+    moment the launcher's wall_s starts); flight_s = the launcher's wall_s."""
+    from ..launch.session import wait_live_graph
+    with tempfile.TemporaryDirectory(prefix='quad-bench-fly-') as tmp:
+        out = Path(tmp) / 'run'
+        err = open(Path(tmp) / 'stderr.txt', 'w+')
+        t0 = time.monotonic()
+        proc = subprocess.Popen(_fly_argv(out, duration_s), stdout=subprocess.DEVNULL,
+                                stderr=err, env=dict(os.environ,
+                                                     ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+        try:
+            wait_live_graph(out, proc, need_topics=True, timeout_s=180)
+            startup = time.monotonic() - t0
+            code = proc.wait(timeout=1800)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        total = time.monotonic() - t0
+        err.seek(0)
+        sim, flight = _parse_flight_line(err.read())
+        err.close()
+        plotted = (out / 'plots').is_dir() and any((out / 'plots').iterdir())
+        scored = (out / 'score.json').exists()
+    if code != 0:
+        raise RuntimeError(f'bench quad fly exited with {code}')
+    sim = sim if sim is not None else duration_s
+    return {'sim_s': sim, 'total_s': total, 'startup_s': startup, 'flight_s': flight,
+            'after_startup_s': total - startup, 'rtf_whole': sim / total,
+            'rtf_after_startup': sim / (total - startup), 'scored': scored, 'plotted': plotted}
+
+
+def realtime_flight(duration_s: float) -> dict:
+    """A default-graph realtime `quad fly`: the plant's late commands (score.json's `plant`
+    section) over the steps flown, and the lateness of each command as a bench listener
+    hears it: arrival of rotor_cmd_k minus arrival of /clock for step k+1 (the plant holds
+    cmd_k if it has not got it when its timer publishes k+1), worst and count > 0. The
+    listener is one more reliable reader of /clock and /quad/rotor_cmd, joined once the
+    flight is under way (the first steps are not heard)."""
+    from quad_msgs_py import convert as C
+    from quad_msgs_py import topics as T
+    from quad_msgs_py.qos import STEP_QOS
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from ..launch.session import GraphSession, wait_live_graph
+    rate = 200.0
+    with tempfile.TemporaryDirectory(prefix='quad-bench-rt-') as tmp:
+        out = Path(tmp) / 'run'
+        proc = subprocess.Popen(_fly_argv(out, duration_s, realtime=True),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
+        clock_at, cmd_at = {}, {}
+        try:
+            graph = wait_live_graph(out, proc, need_topics=False, timeout_s=180)
+            with GraphSession(graph['domain_id'], graph['run_id'], 'bench_realtime') as session:
+                def heard(store):
+                    def on(data):
+                        try:
+                            store[int(round(C.raw_stamp_ns(data) * rate / 1e9))] = time.monotonic()
+                        except C.MessageError:
+                            pass
+                    return on
+                session.node.create_subscription(Clock, T.CLOCK, heard(clock_at), STEP_QOS,
+                                                 raw=True)
+                session.node.create_subscription(JointState, T.ROTOR_CMD, heard(cmd_at),
+                                                 STEP_QOS, raw=True)
+                session.spin_until(lambda: proc.poll() is not None, duration_s * 3 + 120)
+            proc.wait(timeout=300)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        score = json.loads((out / 'score.json').read_text()) if (out / 'score.json').exists() \
+            else {}
+    plant = score.get('plant') or {}
+    steps = score.get('steps') or int(duration_s * rate)
+    late = [cmd_at[k] - clock_at[k + 1] for k in cmd_at if k + 1 in clock_at]
+    positive = [x for x in late if x > 0]
+    return {'late_commands': plant.get('late_commands'), 'steps': steps,
+            'late_fraction': (plant['late_commands'] / steps
+                              if plant.get('late_commands') is not None else None),
+            'outcome': score.get('outcome'),
+            'heard_pairs': len(late), 'heard_late': len(positive),
+            'worst_late_ms': max(positive) * 1e3 if positive else 0.0 if late else None}
+
+
+SECTIONS = ('ping', 'costs', 'ring', 'graph', 'inprocess', 'sweep', 'fly', 'realtime',
+            'scoring', 'faults')
+DEFAULT_OBSERVERS = ['mlnn', 'shlnn', 'ekf', 'smo']
+
+
 def print_rows(rows):
     width = max(len(r[0]) for r in rows)
     for name, value, ratio in rows:
-        print(f'{name:<{width}}  {value:10.2f}' + (f'   ({ratio})' if ratio else ''))
+        shown = f'{value:10.2f}' if value is not None else f'{"n/a":>10}'
+        print(f'{name:<{width}}  {shown}' + (f'   ({ratio})' if ratio else ''))
+
+
+def print_goals(goals):
+    """Each goal of issue 12 beside its measurement."""
+    if not goals:
+        return
+    width = max(len(g[0]) for g in goals)
+    print('goals (issue 12):')
+    for name, measured, target, met in goals:
+        print(f'  {name:<{width}}  {measured:<28} goal {target:<14} '
+              f'{"met" if met else "not met"}')
+
+
+def parse_only(text: str | None) -> set:
+    if not text:
+        return set(SECTIONS)
+    picked = {s.strip() for s in text.split(',') if s.strip()}
+    unknown = picked - set(SECTIONS)
+    if unknown:
+        raise SystemExit(f'quad bench: unknown section(s) {sorted(unknown)}; '
+                         f'choose from {",".join(SECTIONS)}')
+    return picked
 
 
 def main(args) -> int:
     if args.faults:
         print_rows(fault_rows(1 if args.quick else 3))
         return 0
-    duration = 2.0 if args.quick else float(args.duration)
+    only = parse_only(getattr(args, 'only', None))
+    quick = args.quick
+    duration = 2.0 if quick else float(args.duration)
     # The base graph: the SMO alone feeding the controller (the cheapest observer).
-    cfg = resolve(None, ['run.observers=[smo]', 'controller.feedback=smo'], duration_s=duration)
-    rows = []
-    print(f'quad bench: {duration} sim s per graph run, {cfg["run"]["rate_hz"]} Hz, '
-          f'{os.cpu_count()} cores', file=sys.stderr)
-    pp = ping_pong(500 if args.quick else 3000)
-    rows.append(('middleware floor: ping-pong round trips/s', pp, None))
-    ip = inprocess_rtf(resolve(None, ['run.observers=[smo]', 'controller.feedback=smo'],
-                               duration_s=max(duration, 10.0)))
-    rows.append(('compute floor: in-process real-time factor', ip, None))
-    costs = observer_costs(resolve(None, []), 2.0 if args.quick else 10.0)
-    for name, micros in costs.items():
-        rows.append((f'observer core cost: {name}, us per update', micros,
-                     f'{micros / costs["smo"]:.2f} x smo; {micros * cfg["run"]["rate_hz"] / 1e4:.1f} '
-                     f'% of one core at {cfg["run"]["rate_hz"]:.0f} Hz'))
-    run = graph_run(cfg)
-    base = run.real_time_factor
-    steps_per_s = base * cfg['run']['rate_hz']
-    rows.append(('graph lockstep real-time factor (plant, controller, smo, recorder)', base,
-                 f'{base / ip:.3f} of in-process; {steps_per_s / pp:.3f} steps per ping-pong round trip'))
-    for n in (1, 2):
-        rtf = graph_run(with_extra_observers(cfg, n)).real_time_factor
-        per_obs_ms = (1 / (rtf * cfg['run']['rate_hz']) - 1 / steps_per_s) * 1e3 / n
-        rows.append((f'graph real-time factor with {n} added observer node(s)', rtf,
-                     f'{rtf / base:.3f} of the base graph; {per_obs_ms:.3f} ms per step per added observer'))
-    # Where the time goes: each process's CPU time per step of the base graph run (the
-    # launcher includes its start-up imports); wall per step is what lockstep pays.
-    n_steps = duration * cfg['run']['rate_hz']
-    wall_ms = run.wall_s / n_steps * 1e3
-    for name, cpu in sorted(run.cpu_s.items(), key=lambda kv: -kv[1]):
-        rows.append((f'  CPU ms per step: {name}', cpu / n_steps * 1e3,
-                     f'{cpu / run.wall_s:.0%} of one core'))
-    rows.append(('  wall ms per step (lockstep)', wall_ms,
-                 f'{sum(run.cpu_s.values()) / n_steps * 1e3 / wall_ms:.2f} cores busy on average'))
-    t_score, t_rosbags, score_ratio = scoring_ratio(10.0 if args.quick else 100.0)
-    rows.append((f'scoring a {10 if args.quick else 100} s all-observer bag (s)', t_score,
-                 f'{score_ratio:.2f} x the {t_rosbags:.2f} s rosbags alone needs to read it'))
-    flights, sweep_s = (2, 2.0) if args.quick else (4, 20.0)
-    throughput = {}
-    for engine in ('inprocess', 'graph'):
-        for workers in (1, 2):
-            throughput[f'{engine}_{workers}'] = rate = sweep_throughput(engine, workers,
-                                                                        flights, sweep_s)
-            rows.append((f'sweep throughput, {engine} engine, {workers} Dask worker(s) '
-                         f'(sim s / wall s)', rate,
-                         f'{flights} flights of {sweep_s:.0f} s' + (
-                             f'; {rate / throughput[f"{engine}_1"]:.2f} x 1 worker'
-                             if workers == 2 else '')))
-    rows += fault_rows(1 if args.quick else 3)
-    print_rows(rows)
-    goal = 10.0
-    print(f'goal: real-time factor >= {goal} at 200 Hz; reached {base:.2f} '
-          f'({"met" if base >= goal else "not met"})')
-    print(json.dumps({'ping_pong_rtps': pp, 'inprocess_rtf': ip, 'graph_rtf': base,
-                      'observer_us_per_update': costs, 'scoring_over_rosbags': score_ratio,
-                      'sweep_sim_s_per_wall_s': throughput}))
+    smo_sets = ['run.observers=[smo]', 'controller.feedback=smo']
+    cfg = resolve(None, smo_sets, duration_s=duration)
+    default_cfg = resolve(None, [], duration_s=duration)
+    rate = cfg['run']['rate_hz']
+    rows, goals, summary = [], [], {}
+    print(f'quad bench: {duration} sim s per graph run, {rate} Hz, {os.cpu_count()} cores, '
+          f'sections {",".join(s for s in SECTIONS if s in only)}', file=sys.stderr)
+    pp = ip = None
+    if 'ping' in only:
+        pp = ping_pong(500 if quick else 3000)
+        rows.append(('middleware floor: ping-pong round trips/s', pp, None))
+        summary['ping_pong_rtps'] = pp
+    if 'inprocess' in only:
+        ip_seconds = 10.0 if quick else 30.0
+        inproc = {}
+        for label, sets in (('smo', smo_sets), ('four', [])):
+            c = resolve(None, sets, duration_s=ip_seconds)
+            inproc[f'{label}_nobag'] = inprocess_rtf(copy.deepcopy(c))
+            inproc[f'{label}_bag'] = inprocess_bag_rtf(copy.deepcopy(c))
+        ip = inproc['smo_nobag']
+        rows.append(('compute floor: in-process real-time factor (smo, no bag)', ip, None))
+        for label, what in (('smo', 'smo alone'), ('four', 'mlnn, shlnn, ekf, smo')):
+            nobag, bag = inproc[f'{label}_nobag'], inproc[f'{label}_bag']
+            rows.append((f'in-process real-time factor, {what}, no bag', nobag,
+                         f'{ip_seconds:.0f} s flight'))
+            rows.append((f'in-process real-time factor, {what}, bag written', bag,
+                         f'{bag / nobag:.2f} x without the bag'))
+        goals.append(('in-process with bag, smo alone', f'{inproc["smo_bag"]:.1f} x real time',
+                      '>= 100 x', inproc['smo_bag'] >= 100))
+        goals.append(('in-process with bag, four observers', f'{inproc["four_bag"]:.1f} x real time',
+                      '>= 40 x', inproc['four_bag'] >= 40))
+        summary['inprocess_rtf'] = ip
+        summary['inprocess'] = inproc
+    if 'costs' in only:
+        seconds = 2.0 if quick else 10.0
+        costs = observer_costs(resolve(None, []), seconds)
+        numerics = numerics_costs(resolve(None, []), seconds)
+        for name, micros in list(costs.items()) + [(f'{n} step', v) for n, v in numerics.items()]:
+            kind = 'observer core cost: ' if name in costs else 'core cost: '
+            rows.append((f'{kind}{name}, us per update', micros,
+                         f'{micros / costs["smo"]:.2f} x smo; {micros * rate / 1e4:.1f} '
+                         f'% of one core at {rate:.0f} Hz'))
+        for name, micros in list(costs.items()) + [(f'{n} step', v) for n, v in numerics.items()]:
+            goals.append((f'numerics: {name}', f'{micros:.1f} us per step', '<= 30 us',
+                          micros <= 30))
+        summary['observer_us_per_update'] = costs
+        summary['numerics_us_per_step'] = numerics
+    ring_rtf = {}
+    if 'ring' in only:
+        from . import ring
+        n_ring = 1000 if quick else 4000
+        window = int(cfg['run']['recorder_window_steps'])
+        counts = {}
+        for label, observers in (('smo', ['smo']), ('default', DEFAULT_OBSERVERS)):
+            result = ring.run_ring(observers, observers[0] if label == 'smo' else
+                                   default_cfg['controller']['feedback'], n_steps=n_ring,
+                                   warmup=min(200, n_ring // 5), window=window, rate_hz=rate)
+            ring_rtf[label] = result.real_time_factor
+            table = ring.count_table(observers, observers[0])
+            counts[label] = {'plan': table, 'measured': result.counts()}
+            tot = table['total']
+            rows.append((f'ring floor real-time factor, {label} graph ({", ".join(observers)})',
+                         result.real_time_factor,
+                         f'{result.steps_per_s:.0f} steps/s over {result.timed_steps} steps; '
+                         f'{tot["publishes"]:.1f} publishes, {tot["takes"]:.1f} takes per step'
+                         + (f'; {result.steps_per_s / pp:.2f} steps per ping-pong round trip'
+                            if pp else '')))
+            for name, ms in result.cpu_ms_per_step().items():
+                rows.append((f'  ring CPU ms per step: {name}', ms, None))
+            print(f'count table, {label} graph (per step; the recorder progress every '
+                  f'{ring.PROGRESS_EVERY_STEPS} steps = 0.1):', file=sys.stderr)
+            print(ring.format_counts(observers, observers[0], result), file=sys.stderr)
+        summary['ring_rtf'] = ring_rtf
+        summary['counts_per_step'] = {label: {n: r for n, r in c['plan'].items()}
+                                      for label, c in counts.items()}
+    if 'graph' in only:
+        run = graph_run(cfg)
+        base = run.real_time_factor
+        steps_per_s = base * rate
+        parts = []
+        if ip:
+            parts.append(f'{base / ip:.3f} of in-process')
+        if pp:
+            parts.append(f'{steps_per_s / pp:.3f} steps per ping-pong round trip')
+        if 'smo' in ring_rtf:
+            parts.insert(0, f'{base / ring_rtf["smo"]:.2f} x of the ring floor')
+        rows.append(('graph lockstep real-time factor (plant, controller, smo, recorder)', base,
+                     '; '.join(parts) or None))
+        default_run = graph_run(default_cfg)
+        dflt = default_run.real_time_factor
+        rows.append(('graph lockstep real-time factor, default graph (mlnn, shlnn, ekf, smo)',
+                     dflt, (f'{dflt / ring_rtf["default"]:.2f} x of the ring floor; '
+                            if 'default' in ring_rtf else '') + f'{dflt / base:.2f} x the smo graph'))
+        goals.append(('graph lockstep, smo graph', f'{base:.2f} x real time', '>= 10 x',
+                      base >= 10))
+        goals.append(('graph lockstep, default graph', f'{dflt:.2f} x real time', '>= 5 x',
+                      dflt >= 5))
+        for label, rtf in (('smo', base), ('default', dflt)):
+            if label in ring_rtf:
+                slow = ring_rtf[label] / rtf
+                goals.append((f'graph within 2x of the ring per step, {label}',
+                              f'{slow:.2f} x the ring per step', '<= 2 x', slow <= 2))
+        for n in (1, 2):
+            rtf = graph_run(with_extra_observers(cfg, n)).real_time_factor
+            per_obs_ms = (1 / (rtf * rate) - 1 / steps_per_s) * 1e3 / n
+            rows.append((f'graph real-time factor with {n} added observer node(s)', rtf,
+                         f'{rtf / base:.3f} of the base graph; {per_obs_ms:.3f} ms per step per added observer'))
+        # Where the time goes: each process's CPU time per step of the base graph run (the
+        # launcher includes its start-up imports); wall per step is what lockstep pays.
+        for label, r in (('smo graph', run), ('default graph', default_run)):
+            n_steps = duration * rate
+            wall_ms = r.wall_s / n_steps * 1e3
+            for name, cpu in sorted(r.cpu_s.items(), key=lambda kv: -kv[1]):
+                rows.append((f'  {label}: CPU ms per step: {name}', cpu / n_steps * 1e3,
+                             f'{cpu / r.wall_s:.0%} of one core'))
+            rows.append((f'  {label}: wall ms per step (lockstep)', wall_ms,
+                         f'{sum(r.cpu_s.values()) / n_steps * 1e3 / wall_ms:.2f} cores busy on average'))
+        summary['graph_rtf'] = base
+        summary['graph_default_rtf'] = dflt
+        summary['graph_over_ring'] = {label: rtf / ring_rtf[label] for label, rtf in
+                                      (('smo', base), ('default', dflt)) if label in ring_rtf}
+    if 'fly' in only:
+        fly_s = 10.0 if quick else 100.0
+        f = quad_fly_timing(fly_s)
+        rows.append((f'quad fly, default graph, {fly_s:.0f} s: whole wall s (start-up, flight, '
+                     'scoring, plots)', f['total_s'],
+                     f'{f["rtf_whole"]:.2f} x real time; start-up {f["startup_s"]:.1f} s, '
+                     f'flight {f["flight_s"] or float("nan"):.1f} s, scoring + plots + exit '
+                     f'{f["total_s"] - f["startup_s"] - (f["flight_s"] or 0):.1f} s'))
+        rows.append(('quad fly real-time factor, start-up excluded (flight, scoring, plots)',
+                     f['rtf_after_startup'], f'{f["sim_s"]:.0f} sim s in '
+                     f'{f["after_startup_s"]:.1f} s; scored {f["scored"]}, plotted {f["plotted"]}'))
+        goals.append(('quad fly (start-up excluded)', f'{f["rtf_after_startup"]:.2f} x real time',
+                      '>= 5 x', f['rtf_after_startup'] >= 5))
+        summary['quad_fly'] = f
+    if 'realtime' in only:
+        rt_s = 10.0 if quick else 60.0
+        r = realtime_flight(rt_s)
+        frac = r['late_fraction']
+        rows.append((f'realtime, default graph, {rt_s:.0f} s: late commands held (% of steps)',
+                     None if frac is None else frac * 100,
+                     f'{r["late_commands"]} of {r["steps"]} steps (plant, score.json); '
+                     f'outcome {r["outcome"]}'))
+        rows.append(('realtime: worst lateness of a command, as a listener hears it (ms)',
+                     r['worst_late_ms'],
+                     f'{r["heard_late"]} of {r["heard_pairs"]} heard commands after the next '
+                     '/clock; the plant\'s own lateness is not reported by the plant'))
+        if frac is not None:
+            goals.append(('realtime late commands', f'{frac * 100:.3f} % of steps', '<= 0.1 %',
+                          frac <= 0.001))
+        summary['realtime'] = r
+    if 'scoring' in only:
+        t_score, t_rosbags, score_ratio = scoring_ratio(10.0 if quick else 100.0)
+        rows.append((f'scoring a {10 if quick else 100} s all-observer bag (s)', t_score,
+                     f'{score_ratio:.2f} x the {t_rosbags:.2f} s rosbags alone needs to read it'))
+        goals.append(('scoring faster than rosbags reading', f'{score_ratio:.2f} x rosbags',
+                      '< 1 x', score_ratio < 1))
+        summary['scoring_over_rosbags'] = score_ratio
+    if 'sweep' in only:
+        flights, sweep_s = (2, 2.0) if quick else (4, 20.0)
+        throughput = {}
+        for engine in ('inprocess', 'graph'):
+            for workers in (1, 2):
+                throughput[f'{engine}_{workers}'] = r = sweep_throughput(engine, workers,
+                                                                         flights, sweep_s)
+                rows.append((f'sweep throughput, {engine} engine, {workers} Dask worker(s) '
+                             f'(sim s / wall s)', r,
+                             f'{flights} flights of {sweep_s:.0f} s' + (
+                                 f'; {r / throughput[f"{engine}_1"]:.2f} x 1 worker'
+                                 if workers == 2 else '')))
+        flight_rate = throughput['inprocess_1']
+        versus = summary.get('inprocess', {}).get('four_bag')
+        goals.append(('sweep flight (in-process, 1 worker)', f'{flight_rate:.1f} x real time'
+                      + (f' = {flight_rate / versus:.2f} of in-process with bag' if versus else ''),
+                      '>= 20 x (half)', flight_rate >= 20 and (versus is None
+                                                              or flight_rate >= versus / 2)))
+        summary['sweep_sim_s_per_wall_s'] = throughput
+    if 'faults' in only:
+        rows += fault_rows(1 if quick else 3)
+    if rows:
+        print_rows(rows)
+    print_goals(goals)
+    summary['goals'] = {name: bool(met) for name, _, _, met in goals}
+    print(json.dumps(summary))
     return 0

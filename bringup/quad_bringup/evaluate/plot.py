@@ -13,9 +13,14 @@ figures show exactly what `quad score` scores:
 - ``measurement.png``: the noisy measurement against the truth.
 
 The diagnostic `truth` oracle is not an estimator and is left out. Long series are
-thinned for speed: every k-th step of the flight's step grid is plotted (k chosen so a line
-has at most `max_points` points; k = 1 for flights up to `max_points` steps) and the
-figure's title states k. Figures are built on `matplotlib.figure.Figure` with the Agg
+decimated for speed, peaks kept: a flight of more than `max_points` steps has its step grid
+cut into buckets of k consecutive steps (k = ceil(steps / (max_points // 2)), so at most
+max_points // 2 buckets), and each line keeps, per bucket, its smallest and its largest
+sample (both, in time order; one if they coincide): at most `max_points` points per line,
+and every extreme of the full series is drawn (a bucket is a fraction of a pixel column
+at the default 2500: 16 steps = 80 ms of a 100 s flight, where a panel is ~330 px wide).
+Flights of up to `max_points` steps are plotted sample by sample. The figure's title
+states the rule and k. Figures are built on `matplotlib.figure.Figure` with the Agg
 canvas (no pyplot, no display, no global backend change). `figure_spec` reads back what a
 figure shows (titles, axis labels, legend entries, the plotted data), for tests and tools.
 """
@@ -30,10 +35,12 @@ from quad_msgs_py import topics as T
 from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES
 
-from .score import ANGLE_NAMES, CONTROL_NAMES, FlightData, ScoreError, mse_row, score_flight
+from .score import (ANGLE_NAMES, CONTROL_NAMES, FlightData, ScoreError, Series, mse_row,
+                    score_flight)
 
 __all__ = ['FIGURE_NAMES', 'DEFAULT_MAX_POINTS', 'ScoreError', 'plot_bag', 'plot_flight',
-           'build_figures', 'figure_spec', 'figure_specs', 'default_out_dir', 'stride']
+           'build_figures', 'figure_spec', 'figure_specs', 'default_out_dir', 'stride',
+           'bucket_size', 'decimate']
 
 FIGURE_NAMES = ('states', 'controls', 'errors', 'measurement')
 DEFAULT_MAX_POINTS = 2500
@@ -61,6 +68,32 @@ def stride(n_steps: int, max_points: int = DEFAULT_MAX_POINTS) -> int:
     if max_points < 1:
         raise ValueError(f'max_points must be at least 1, got {max_points}')
     return max(1, math.ceil(n_steps / max_points))
+
+
+def bucket_size(n_steps: int, max_points: int = DEFAULT_MAX_POINTS) -> int:
+    """k, the steps per min/max bucket: 1 (no decimation) for n_steps <= max_points, else
+    ceil(n_steps / (max_points // 2)) (at most max_points // 2 buckets, 2 points each)."""
+    if max_points < 1:
+        raise ValueError(f'max_points must be at least 1, got {max_points}')
+    if n_steps <= max_points:
+        return 1
+    return stride(n_steps, max(1, max_points // 2))
+
+
+def decimate(positions: np.ndarray, y: np.ndarray, every: int) -> np.ndarray:
+    """Indices (sorted) of the samples a decimated line keeps: per bucket of `every`
+    consecutive grid positions (positions: each sample's index on the step grid, sorted),
+    the sample of the smallest and of the largest y (ties: the first smallest, the last
+    largest); all indices for every = 1. NaN counts as the largest."""
+    n = len(y)
+    if every <= 1 or n <= 2:
+        return np.arange(n)
+    bucket = positions // every
+    order = np.lexsort((y, bucket))           # by bucket, then by value (stable)
+    sb = bucket[order]
+    starts = np.flatnonzero(np.r_[True, sb[1:] != sb[:-1]])
+    ends = np.r_[starts[1:], n] - 1
+    return np.union1d(order[starts], order[ends])
 
 
 def default_out_dir(bag_path) -> Path:
@@ -96,43 +129,64 @@ def _feedback_text(data: FlightData) -> str:
 
 
 class _Grid:
-    """The flight's step grid (every stamp any series has) and the plotted subset."""
+    """The flight's step grid (every stamp any series has) and its min/max buckets."""
 
     def __init__(self, data: FlightData, max_points: int):
-        stamps = set(data.truth) | set(data.measurement) | set(data.reference) | set(data.control)
-        for series in data.estimates.values():
-            stamps |= set(series)
-        self.all = np.array(sorted(stamps), dtype=np.int64)
-        self.every = stride(len(self.all), max_points)
-        self.kept = self.all[::self.every]
+        series = [Series.of(x) for x in (data.truth, data.measurement, data.reference,
+                                         data.control, *data.estimates.values())]
+        stamps = [x.stamps for x in series if len(x)]
+        self.all = np.unique(np.concatenate(stamps)) if stamps else np.zeros(0, np.int64)
+        self.every = bucket_size(len(self.all), max_points)
 
-    def select(self, series: dict, columns) -> tuple[np.ndarray, np.ndarray]:
-        """(t in s, values[:, columns]) of the kept stamps the series has."""
-        stamps = self.kept[np.isin(self.kept, np.fromiter(series.keys(), np.int64, len(series)))] \
-            if series else np.zeros(0, np.int64)
+    def lines(self, stamps: np.ndarray, values: np.ndarray) -> list:
+        """[(t in s, y)] per column of values (rows at stamps, on the grid), decimated."""
         if not len(stamps):
-            return np.zeros(0), np.zeros((0, len(columns)))
-        values = np.array([series[s] for s in stamps])[:, list(columns)]
-        return stamps / 1e9, values
+            return [(np.zeros(0), np.zeros(0)) for _ in range(values.shape[1])]
+        t = stamps / 1e9
+        positions = np.searchsorted(self.all, stamps)
+        out = []
+        for j in range(values.shape[1]):
+            y = values[:, j]
+            keep = decimate(positions, y, self.every)
+            out.append((t[keep], y[keep]))
+        return out
+
+    def select(self, series, columns) -> list:
+        """[(t, y)] per column of a series (a Series or a {stamp: vector} mapping)."""
+        series = Series.of(series)
+        if not len(series):
+            return [(np.zeros(0), np.zeros(0)) for _ in columns]
+        return self.lines(series.stamps, series.array[:, list(columns)])
+
+
+#: Fixed margins (inches) instead of constrained layout, which took a third of the
+#: plotting time (it measures every tick label of every axes before each draw): room for
+#: the two-line title above, the legend below, the tick and axis labels at the sides.
+_MARGINS_IN = {'left': 0.68, 'right': 0.14, 'top': 0.66, 'bottom': 0.78}
 
 
 def _new_figure(nrows, ncols, figsize):
     from matplotlib.figure import Figure
-    fig = Figure(figsize=figsize, dpi=DPI, layout='constrained')
+    fig = Figure(figsize=figsize, dpi=DPI)
+    w, h = figsize
+    m = _MARGINS_IN
+    fig.subplots_adjust(left=m['left'] / w, right=1.0 - m['right'] / w,
+                        top=1.0 - m['top'] / h, bottom=m['bottom'] / h,
+                        wspace=0.22, hspace=0.42)
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
     return fig, list(axes)
 
 
 def _title_maker(data: FlightData, every: int, rate_hz):
-    """title(what): 'Case A, seed 1: <what>' and a line with feedback, outcome, thinning."""
+    """title(what): 'Case A, seed 1: <what>' and a line with feedback, outcome, decimation."""
     run = data.run or {}
     try:
         outcome = score_flight(data)['outcome']
     except Exception:          # a title must never stop the plot
         outcome = 'unknown'
     thin = 'every sample' if every == 1 else (
-        f'1 of every {every} samples' + (f' ({rate_hz / every:g} Hz of {rate_hz:g} Hz)'
-                                         if rate_hz else ''))
+        f'min and max of every {every} samples'
+        + (f' ({every / rate_hz * 1e3:g} ms buckets at {rate_hz:g} Hz)' if rate_hz else ''))
     second = f"feedback {_feedback_text(data)}, {outcome}; plotted: {thin}"
     first = f"Case {run.get('case', '?')}, seed {run.get('seed', '?')}: "
     return lambda what: f'{first}{what}\n{second}'
@@ -148,12 +202,12 @@ def _finish(fig, axes, title, empty_note=None):
         if empty_note and not any(not ln.get_label().startswith('_') for ln in ax.lines):
             ax.text(0.5, 0.5, empty_note, transform=ax.transAxes, ha='center', va='center',
                     fontsize=8, color='0.4')
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(title, fontsize=9, y=0.995, va='top')
     order = sorted(range(len(labels)), key=lambda i: (_LEGEND_FIRST.get(labels[i], 9), i))
     handles, labels = [handles[i] for i in order], [labels[i] for i in order]
     if handles:
-        fig.legend(handles, labels, loc='outside lower center', ncols=min(len(labels), 6),
-                   fontsize=8, frameon=False)
+        fig.legend(handles, labels, loc='lower center', bbox_to_anchor=(0.5, 0.0),
+                   ncols=min(len(labels), 6), fontsize=8, frameon=False)
     for ax in axes:
         ax.tick_params(labelsize=7)
         ax.grid(True, lw=0.3, alpha=0.5)
@@ -165,18 +219,16 @@ def _finish(fig, axes, title, empty_note=None):
 def _states_figure(data, grid, observers, colors, title):
     fig, axes = _new_figure(3, 2, FIGSIZE_GRID)
     idx = list(MEASURED_INDICES)
-    t_ref, ref = grid.select(data.reference, idx)
-    t_true, tru = grid.select(data.truth, idx)
+    ref = grid.select(data.reference, idx)
+    tru = grid.select(data.truth, idx)
     est = {n: grid.select(data.estimates[n], idx) for n in observers}
     for j, (ax, name) in enumerate(zip(axes, MEASURED_NAMES)):
-        if len(t_ref):
-            ax.plot(t_ref, ref[:, j], '--', color='tab:red', lw=0.9, label=REFERENCE_LABEL,
-                    zorder=2)
+        if len(ref[j][0]):
+            ax.plot(*ref[j], '--', color='tab:red', lw=0.9, label=REFERENCE_LABEL, zorder=2)
         for n in observers:
-            t, v = est[n]
-            ax.plot(t, v[:, j], color=colors[n], lw=0.8, label=n, zorder=3)
-        if len(t_true):
-            ax.plot(t_true, tru[:, j], color='black', lw=0.9, label=TRUTH_LABEL, zorder=4)
+            ax.plot(*est[n][j], color=colors[n], lw=0.8, label=n, zorder=3)
+        if len(tru[j][0]):
+            ax.plot(*tru[j], color='black', lw=0.9, label=TRUTH_LABEL, zorder=4)
         ax.set_xlabel(TIME_LABEL)
         ax.set_ylabel(f'{name} ({unit(name)})')
     return _finish(fig, axes, title('states (truth, reference, estimates)'),
@@ -185,10 +237,10 @@ def _states_figure(data, grid, observers, colors, title):
 
 def _controls_figure(data, grid, title):
     fig, axes = _new_figure(2, 2, (9.0, 5.5))
-    t, u = grid.select(data.control, range(4))
+    u = grid.select(data.control, range(4))
     for j, (ax, name) in enumerate(zip(axes, CONTROL_NAMES)):
-        if len(t):
-            ax.plot(t, u[:, j], color='tab:blue', lw=0.8, label='commanded')
+        if len(u[j][0]):
+            ax.plot(*u[j], color='tab:blue', lw=0.8, label='commanded')
         ax.set_xlabel(TIME_LABEL)
         ax.set_ylabel(f'{name} ({CONTROL_UNITS[name]})')
     return _finish(fig, axes, title('control inputs U1..U4 (/quad/control)'),
@@ -198,23 +250,27 @@ def _controls_figure(data, grid, title):
 def _errors_figure(data, grid, observers, colors, title):
     fig, axes = _new_figure(3, 2, FIGSIZE_GRID)
     idx = list(MEASURED_INDICES)
-    rows = {n: mse_row(data.truth, data.estimates[n], MEASURED_INDICES) for n in observers}
+    truth = Series.of(data.truth)
+    rows = {n: mse_row(truth, data.estimates[n], MEASURED_INDICES) for n in observers}
     err = {}
     for n in observers:
-        est = {s: v for s, v in data.estimates[n].items() if s in data.truth}
-        t, e = grid.select(est, idx)
-        if len(t):          # same keys, same selection: truth at exactly those stamps
-            e = grid.select({s: data.truth[s] for s in est}, idx)[1] - e
-            for j, name in enumerate(MEASURED_NAMES):
-                if name in ANGLE_NAMES:
-                    e[:, j] = wrap_angle_error(e[:, j])
-        err[n] = (t, e)
+        est = Series.of(data.estimates[n])
+        stamps, it, ie = np.intersect1d(truth.stamps, est.stamps, assume_unique=True,
+                                        return_indices=True)
+        if not len(stamps):
+            err[n] = grid.lines(stamps, np.zeros((0, len(idx))))
+            continue
+        e = truth.array[it][:, idx] - est.array[ie][:, idx]
+        for j, name in enumerate(MEASURED_NAMES):
+            if name in ANGLE_NAMES and len(e):
+                e[:, j] = wrap_angle_error(e[:, j])
+        err[n] = grid.lines(stamps, e)
     for j, (ax, name) in enumerate(zip(axes, MEASURED_NAMES)):
         ax.axhline(0.0, color='0.6', lw=0.5)
         for n in observers:
-            t, e = err[n]
+            t, e = err[n][j]
             if len(t):
-                ax.plot(t, e[:, j], color=colors[n], lw=0.8, label=n)
+                ax.plot(t, e, color=colors[n], lw=0.8, label=n)
         ax.set_xlabel(TIME_LABEL)
         ax.set_ylabel(f'{name} error ({unit(name)})')
         mses = [f'{n} {rows[n][name]:.2e}' for n in observers if rows[n] is not None]
@@ -228,13 +284,13 @@ def _errors_figure(data, grid, observers, colors, title):
 def _measurement_figure(data, grid, title):
     fig, axes = _new_figure(3, 2, FIGSIZE_GRID)
     idx = list(MEASURED_INDICES)
-    t_m, m = grid.select(data.measurement, range(6))
-    t_true, tru = grid.select(data.truth, idx)
+    m = grid.select(data.measurement, range(6))
+    tru = grid.select(data.truth, idx)
     for j, (ax, name) in enumerate(zip(axes, MEASURED_NAMES)):
-        if len(t_m):
-            ax.plot(t_m, m[:, j], color='0.55', lw=0.6, label=MEASUREMENT_LABEL, zorder=2)
-        if len(t_true):
-            ax.plot(t_true, tru[:, j], color='black', lw=0.9, label=TRUTH_LABEL, zorder=3)
+        if len(m[j][0]):
+            ax.plot(*m[j], color='0.55', lw=0.6, label=MEASUREMENT_LABEL, zorder=2)
+        if len(tru[j][0]):
+            ax.plot(*tru[j], color='black', lw=0.9, label=TRUTH_LABEL, zorder=3)
         ax.set_xlabel(TIME_LABEL)
         ax.set_ylabel(f'{name} ({unit(name)})')
     return _finish(fig, axes, title('measurement (held sensor noise) and truth'),
@@ -272,7 +328,7 @@ def plot_bag(bag_path, out_dir=None, max_points: int = DEFAULT_MAX_POINTS) -> li
     bag_path: a rosbag2 directory (or its .mcap). out_dir: default `default_out_dir(bag)`
     (RUN/plots for RUN/flight). Raises score.ScoreError if bag_path is not a readable bag.
     """
-    data = FlightData(bag_path)
+    data = FlightData.load(bag_path)     # the data write_run_scores just read, if it did
     return plot_flight(data, default_out_dir(bag_path) if out_dir is None else out_dir,
                        max_points)
 

@@ -1,6 +1,12 @@
 """Reading a bag: BagReader and open_bag, over each .mcap file's data (_FileData: through
 its summary, or a sequential RecordScanner of a footer-less or torn file, which
 recovery.recover also reads) (docs/protocol.md "The bag", "Opening a bag elsewhere").
+
+Two ways to the messages: `BagReader.messages` (one at a time, in log-time order, through
+mcap's reader) and `BagReader.batches` (in bulk for the scorer: per topic and chunk, one
+chunk in memory at a time, found through the chunk's message indexes, or a walk over its
+records without them; the chunk's CRC checked; BagError wherever it might read otherwise
+than `messages`).
 """
 
 from __future__ import annotations
@@ -9,9 +15,11 @@ import heapq
 import io
 import os
 import struct
+import zlib
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
+import numpy as np
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -34,6 +42,11 @@ from .definitions import BagError
 
 MAGIC = b'\x89MCAP0\r\n'
 _MESSAGE_HEADER = struct.Struct('<BQ')
+_CHUNK_HEAD = struct.Struct('<BQQQQII')   # opcode, length, start, end, size, crc, len(compr.)
+_RECORD_HEAD = struct.Struct('<BQH')      # opcode, length, (message) channel id
+_LOG_TIME = struct.Struct('<Q')
+_MESSAGE_FIXED = 2 + 4 + 8 + 8            # channel id, sequence, log time, publish time
+_INDEX_HEAD = struct.Struct('<BQHI')      # message index: opcode, length, channel, size
 
 # --------------------------------------------------------------------------------------
 # Sequential scanning (footer-less / torn files)
@@ -177,6 +190,9 @@ class _FileData:
         self.metadata: list[tuple[str, dict]] = []
         self.indexed = False
         self._loaded: list[tuple[int, int, str, bytes]] | None = None
+        self._chunk_indexes: list = []
+        self._channel_topics: dict[int, str] = {}   # channel id -> topic (indexed files)
+        self._statistics_counts = False              # counts from the Statistics record
         try:
             size = path.stat().st_size
         except OSError as exc:
@@ -225,6 +241,10 @@ class _FileData:
                 schema = summary.schemas.get(channel.schema_id)
                 self.types[channel.topic] = schema.name if schema else ''
                 self.counts.setdefault(channel.topic, 0)
+                self._channel_topics[channel.id] = channel.topic
+            self._chunk_indexes = sorted(summary.chunk_indexes,
+                                         key=lambda c: c.chunk_start_offset)
+            self._statistics_counts = summary.statistics is not None
             if summary.statistics is not None:
                 for cid, n in summary.statistics.channel_message_counts.items():
                     channel = summary.channels.get(cid)
@@ -297,6 +317,169 @@ class _FileData:
                     EOFError) as exc:
                 raise BagError(f'{self.path}: corrupt data while reading messages: {exc}'
                                ) from None
+
+    def batches(self, topics: set[str] | None
+                ) -> Iterator[tuple[str, str, list[int], list[bytes]]]:
+        """The messages of ``topics`` in bulk: (topic, type_name, log_times, payloads) per
+        topic and chunk, in file order (not log-time order: sort by log time if it
+        matters). Raises BagError on anything the per-message `messages` would read
+        differently (a corrupt chunk, messages outside chunks, counts that disagree with
+        the summary): the caller then reads per message."""
+        if self._loaded is not None:
+            grouped: dict[str, tuple[list[int], list[bytes]]] = {}
+            for log_time, _, topic, data in self._loaded:
+                if topics is None or topic in topics:
+                    entry = grouped.get(topic)
+                    if entry is None:
+                        entry = grouped[topic] = ([], [])
+                    entry[0].append(log_time)
+                    entry[1].append(data)
+            for topic, (log_times, payloads) in grouped.items():
+                yield topic, self.types[topic], log_times, payloads
+            return
+        wanted = {cid: topic for cid, topic in self._channel_topics.items()
+                  if topics is None or topic in topics}
+        seen: dict[str, int] = {}
+        buffer = bytearray()     # one buffer for every chunk: no allocation per chunk
+        with open(self.path, 'rb') as f:
+            for index in self._chunk_indexes:
+                f.seek(index.chunk_start_offset)
+                if len(buffer) < index.chunk_length:
+                    buffer = bytearray(index.chunk_length)
+                view = memoryview(buffer)[:index.chunk_length]
+                got = f.readinto(view)
+                data = self._chunk_records(view[:got])
+                per: dict[int, tuple[list[int], list[bytes]]] = {}
+                if not self._indexed_messages(f, data, index, wanted, per):
+                    per = {}
+                    self._walk(data, wanted, per)
+                for cid, (log_times, payloads) in per.items():
+                    topic = wanted[cid]
+                    seen[topic] = seen.get(topic, 0) + len(payloads)
+                    yield topic, self.types[topic], log_times, payloads
+        for topic in wanted.values():
+            if seen.get(topic, 0) != self.counts.get(topic, 0):
+                raise BagError(f'{self.path}: {seen.get(topic, 0)} {topic} messages in the '
+                               f'chunks, the summary counts {self.counts.get(topic)}')
+
+    def _indexed_messages(self, f, data: bytes, index, wanted: dict[int, str],
+                          per: dict[int, tuple[list[int], list[bytes]]]) -> bool:
+        """The wanted channels' messages of a chunk through its message indexes (no walk
+        over every record), each indexed record checked to be a message of that channel
+        at that log time; False if the chunk has no usable indexes (then walk it)."""
+        offsets = index.message_index_offsets
+        if not offsets or not index.message_index_length:
+            return False
+        start = min(offsets.values())
+        f.seek(start)
+        block = f.read(index.message_index_length)
+        u8 = np.frombuffer(data, dtype=np.uint8)
+        for cid, topic in wanted.items():
+            at = offsets.get(cid)
+            if at is None:
+                continue            # no message of the channel in this chunk
+            pos = at - start
+            try:
+                opcode, _, channel, size = _INDEX_HEAD.unpack_from(block, pos)
+            except struct.error:
+                return False
+            if opcode != Opcode.MESSAGE_INDEX or channel != cid or size % 16 \
+                    or pos + _INDEX_HEAD.size + size > len(block):
+                return False
+            pairs = np.frombuffer(block, dtype='<u8', count=size // 8,
+                                  offset=pos + _INDEX_HEAD.size).reshape(-1, 2)
+            order = np.argsort(pairs[:, 1], kind='stable')
+            log_times, where = pairs[order, 0], pairs[order, 1]
+            n = len(where)
+            if not n:
+                continue
+            if (where[-1] + 31 > len(data)) or (n > 1 and (np.diff(where) == 0).any()):
+                return False
+            w = where.astype(np.int64)
+            head = u8[w[:, None] + np.arange(31)]           # each record's fixed part
+            lengths = np.ascontiguousarray(head[:, 1:9]).view('<u8').ravel()
+            ends = w + 9 + lengths.astype(np.int64)
+            if ((head[:, 0] != Opcode.MESSAGE).any()
+                    or (np.ascontiguousarray(head[:, 9:11]).view('<u2').ravel() != cid).any()
+                    or (np.ascontiguousarray(head[:, 15:23]).view('<u8').ravel()
+                        != log_times).any()
+                    or (lengths < _MESSAGE_FIXED).any() or (ends > len(data)).any()):
+                return False
+            begins = (w + 31).tolist()
+            per[cid] = (log_times.tolist(),
+                        [bytes(data[a:b]) for a, b in zip(begins, ends.tolist())])
+        return True
+
+    def _chunk_records(self, record: memoryview) -> memoryview | bytes:
+        """The (decompressed, CRC-checked) records of one chunk record."""
+        try:
+            opcode, length, _, _, size, crc, clen = _CHUNK_HEAD.unpack_from(record, 0)
+            if opcode != Opcode.CHUNK or length + 9 != len(record):
+                raise BagError(f'{self.path}: a chunk index points at no chunk')
+            pos = _CHUNK_HEAD.size
+            compression = bytes(record[pos:pos + clen]).decode('utf-8')
+            pos += clen
+            (rlen,) = _LOG_TIME.unpack_from(record, pos)
+            pos += 8
+            data = record[pos:pos + rlen]
+            if len(data) != rlen:
+                raise BagError(f'{self.path}: torn chunk')
+        except (struct.error, UnicodeDecodeError) as exc:
+            raise BagError(f'{self.path}: corrupt chunk: {exc}') from None
+        if compression:
+            import mcap.stream_reader as sr
+            try:
+                if compression == 'zstd' and sr.zstandard is not None:
+                    data = sr.zstandard.decompress(data, size)
+                elif compression == 'lz4' and sr.lz4 is not None:
+                    data = sr.lz4.decompress(data)
+                else:
+                    raise BagError(f'{self.path}: chunk compression {compression!r} '
+                                   'unsupported')
+            except BagError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - any decompressor failure
+                raise BagError(f'{self.path}: chunk does not decompress: {exc}') from None
+        if len(data) != size:
+            raise BagError(f'{self.path}: chunk size mismatch')
+        if crc != 0 and zlib.crc32(data) != crc:
+            raise BagError(f'{self.path}: chunk CRC mismatch')
+        return data
+
+    def _walk(self, data: bytes, wanted: dict[int, str],
+              per: dict[int, tuple[list[int], list[bytes]]]) -> int:
+        """Appends (log time, payload) of the wanted channels' messages of a chunk's
+        records to ``per``; returns how many messages the chunk holds."""
+        end = len(data)
+        pos = 0
+        count = 0
+        unpack_head, unpack_time = _RECORD_HEAD.unpack_from, _LOG_TIME.unpack_from
+        known = self._channel_topics
+        message = int(Opcode.MESSAGE)
+        try:
+            while pos < end:
+                opcode, length, cid = unpack_head(data, pos)
+                nxt = pos + 9 + length
+                if nxt > end:
+                    raise BagError(f'{self.path}: torn record inside a chunk')
+                if opcode == message:
+                    if length < _MESSAGE_FIXED:
+                        raise BagError(f'{self.path}: short message record')
+                    count += 1
+                    if cid in wanted:
+                        entry = per.get(cid)
+                        if entry is None:
+                            entry = per[cid] = ([], [])
+                        entry[0].append(unpack_time(data, pos + 15)[0])
+                        entry[1].append(bytes(data[pos + 31:nxt]))
+                    elif cid not in known:
+                        raise BagError(f'{self.path}: message on an unknown channel')
+                elif opcode not in (Opcode.SCHEMA, Opcode.CHANNEL):
+                    raise BagError(f'{self.path}: record 0x{opcode:02x} inside a chunk')
+                pos = nxt
+        except struct.error as exc:
+            raise BagError(f'{self.path}: corrupt chunk: {exc}') from None
+        return count
 
 
 class BagReader:
@@ -409,6 +592,21 @@ class BagReader:
             *sources, key=lambda x: x[0])
         for log_time, topic, type_name, data in stream:
             yield topic, type_name, log_time, data
+
+    def batches(self, topics: Iterable[str] | str | None = None
+                ) -> Iterator[tuple[str, str, list[int], list[bytes]]]:
+        """The messages of ``topics`` in bulk, chunk by chunk (memory: one chunk at a time
+        for finished files): (topic, type_name, log_times, payloads) in file order, each
+        batch one topic's messages of one chunk in the order they were written. Not in
+        log-time order across batches: a caller that needs `messages`' order sorts each
+        topic's messages stably by log time (files in order, then chunks, then records).
+        Raises BagError wherever `messages` might read differently (see
+        _FileData.batches): read per message then."""
+        if isinstance(topics, str):
+            topics = [topics]
+        wanted = None if topics is None else set(topics)
+        for data in self._data:
+            yield from data.batches(wanted)
 
     def __repr__(self) -> str:
         return (f'BagReader({str(self.path)!r}, topics={len(self.topics)}, '
