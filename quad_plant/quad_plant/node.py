@@ -52,6 +52,10 @@ class PlantNode(QuadNode):
         self.sample = self.core.reset(self.last_cmd)
         self.k, self.late_commands = -1, 0        # last published step, commands held
         self.started = self.ended = False
+        # Realtime: the wall time each held command was due (step -> monotonic s), and the
+        # worst lateness of a held command that arrived after all (docs/protocol.md "Realtime").
+        self.held_since: dict[int, float] = {}
+        self.max_late_s = 0.0
         self.created = time.monotonic()
         if handshake:
             self.start_handshake()
@@ -64,8 +68,12 @@ class PlantNode(QuadNode):
         cmd = self.decode(W.decode_rotors, data, stamp, 'rotor_cmd', self.last_cmd)
         if self.put_first(self.commands, CONTROLLER, stamp, cmd, 'rotor_cmd'):
             k = self.step_of(stamp)       # (a stamp off the step grid is no step's command)
-            self.barrier.delivered(CONTROLLER, k if C.stamp_ns(k, self.rate_hz) == stamp else None)
-            self.try_advance()
+            on_grid = C.stamp_ns(k, self.rate_hz) == stamp
+            self.barrier.delivered(CONTROLLER, k if on_grid else None)
+            if self.lockstep:
+                self.try_advance()
+            elif on_grid:
+                self.command_arrived(k)
 
     def hear_observer(self, name: str):
         if name not in self.estimate_subscriptions:
@@ -124,10 +132,16 @@ class PlantNode(QuadNode):
 
     def advance(self):
         """Apply rotor_cmd_k (or hold the last one) and publish step k+1."""
+        if self.k % int(round(self.rate_hz)) == 0:
+            # The 1 Hz health of step k, sent as the plant leaves step k: off the step's
+            # critical path (in realtime a burst of work at step k made its command late).
+            self.report_health()
         stamp = C.stamp_ns(self.k, self.rate_hz)
         cmd = self.commands.get(CONTROLLER, stamp)
         if cmd is None:                   # late (realtime) or its sender dropped: held
             self.late_commands += 1
+            if not self.lockstep:
+                self.held_since[self.k] = time.monotonic()
         self.last_cmd = cmd = self.last_cmd if cmd is None else cmd
         self.commands.discard_before(stamp)
         if self.k >= self.n_steps - 1:
@@ -153,14 +167,23 @@ class PlantNode(QuadNode):
         self.pub_rotors.publish(W.encode_rotors(s.rotor_speeds, s.thrusts, stamp))
         self.pub_clock.publish(W.encode_clock(stamp))
         self.barrier.published(s.k)
-        if s.k % int(round(self.rate_hz)) == 0:
-            self.report_health()
+
+    def command_arrived(self, k: int):
+        """Realtime: the command of step k arrived; one that was held is measured (how long
+        after it was due)."""
+        due = self.held_since.pop(k, None)
+        if due is not None:
+            self.max_late_s = max(self.max_late_s, time.monotonic() - due)
+        for old in [j for j in self.held_since if j < k - 1000]:
+            del self.held_since[old]      # (never arrived: counted as held, not measured)
 
     def report_health(self):
         """Once a second of sim time and at the end (score.json's `plant` section)."""
-        self.health(C.stamp_ns(max(self.k, 0), self.rate_hz), {
-            'step': self.k, 'late_commands': self.late_commands,
-            'timeouts': self.barrier.timeouts, 'waiting_for': len(self.barrier.observers)})
+        values = {'step': self.k, 'late_commands': self.late_commands,
+                  'timeouts': self.barrier.timeouts, 'waiting_for': len(self.barrier.observers)}
+        if not self.lockstep:
+            values['max_late_ms'] = round(self.max_late_s * 1e3, 3)
+        self.health(C.stamp_ns(max(self.k, 0), self.rate_hz), values)
 
     def end(self, outcome: str, reason: str):
         self.ended = True

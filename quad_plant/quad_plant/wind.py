@@ -68,7 +68,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
-from scipy.signal import lfilter
 
 FT = 0.3048          # m per international foot
 KT = 0.514444        # m/s per knot (1852 m / 3600 s, rounded as in dryden.md)
@@ -346,6 +345,7 @@ class DrydenGust:
             # Not just a shortcut: scipy.signal.lfilter(..., zi=...) on an empty input
             # returns an uninitialised final state (scipy 1.17).
             return np.empty((0, 3))
+        from scipy.signal import lfilter   # (here: scipy.signal costs 0.7 s to import)
         normals = self._rng.standard_normal((n, 3))
         (bu, au), (bv, av), (bw, aw) = self._filters
         yu, zu = lfilter(bu, au, normals[:, 0], zi=np.array([self._z_u]))

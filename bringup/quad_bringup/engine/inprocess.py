@@ -138,9 +138,13 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
     u_prev = None                       # the control of the step before
     noise_variance = plant.noise_variance
     sample = plant.reset(rotor_prev)
-    rec = {key: [] for key in ('truth', 'measurement', 'wind', 'rotor_speeds', 'rotor_cmd',
-                               'control', 'reference')}
-    est = {name: [] for name in names}
+    # The record, preallocated (a row per step: 0.15 MB per flight second, not a list of
+    # small arrays).
+    widths = {'truth': 12, 'measurement': 6, 'wind': 3, 'rotor_speeds': 4, 'rotor_cmd': 4,
+              'control': 4, 'reference': 12}
+    rec = {key: np.empty((n_steps, width)) for key, width in widths.items()}
+    est = {name: np.empty((n_steps, 12)) for name in names}
+    n = 0                               # steps recorded
     events = []
     outcome, reason = 'completed', ''
     barrier.start()
@@ -201,9 +205,10 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
             for key, value in (('truth', truth), ('measurement', y), ('wind', sample.wind),
                                ('rotor_speeds', sample.rotor_speeds), ('rotor_cmd', cmd),
                                ('control', control), ('reference', reference)):
-                rec[key].append(value)
+                rec[key][k] = value
             for name in names:
-                est[name].append(estimates[name])
+                est[name][k] = estimates[name]
+            n = k + 1
             barrier.recorder_progress(k)            # (the wire wrote the step synchronously)
             missing = barrier.missing()
             if missing:
@@ -219,7 +224,6 @@ def fly(cfg: dict, bag_dir=None, on_message=None) -> FlightRecord:
                 break
     finally:
         wire.close()
-    n = len(rec['truth'])
-    return FlightRecord(t=np.arange(n) * dt, **{k: np.array(v) for k, v in rec.items()},
-                        estimates={k: np.array(v) for k, v in est.items()},
+    return FlightRecord(t=np.arange(n) * dt, **{k: v[:n] for k, v in rec.items()},
+                        estimates={k: v[:n] for k, v in est.items()},
                         events=events, outcome=outcome, reason=reason)

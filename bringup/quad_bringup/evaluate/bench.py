@@ -415,7 +415,8 @@ def realtime_flight(duration_s: float) -> dict:
                               if plant.get('late_commands') is not None else None),
             'outcome': score.get('outcome'),
             'heard_pairs': len(late), 'heard_late': len(positive),
-            'worst_late_ms': max(positive) * 1e3 if positive else 0.0 if late else None}
+            'worst_late_ms': max(positive) * 1e3 if positive else 0.0 if late else None,
+            'plant_max_late_ms': plant.get('max_late_ms')}
 
 
 SECTIONS = ('ping', 'costs', 'ring', 'graph', 'inprocess', 'sweep', 'fly', 'realtime',
@@ -603,10 +604,13 @@ def main(args) -> int:
                      None if frac is None else frac * 100,
                      f'{r["late_commands"]} of {r["steps"]} steps (plant, score.json); '
                      f'outcome {r["outcome"]}'))
+        rows.append(('realtime: worst lateness of a held command, as the plant measured it (ms)',
+                     r['plant_max_late_ms'], 'score.json plant.max_late_ms: arrival minus the '
+                     'wall time it was due; a command that never came is not in it'))
         rows.append(('realtime: worst lateness of a command, as a listener hears it (ms)',
                      r['worst_late_ms'],
                      f'{r["heard_late"]} of {r["heard_pairs"]} heard commands after the next '
-                     '/clock; the plant\'s own lateness is not reported by the plant'))
+                     '/clock'))
         if frac is not None:
             goals.append(('realtime late commands', f'{frac * 100:.3f} % of steps', '<= 0.1 %',
                           frac <= 0.001))

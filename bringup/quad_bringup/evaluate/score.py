@@ -782,13 +782,18 @@ def score_flight(data: FlightData, window=None) -> dict:
 
 def _plant_counts(values: dict) -> dict:
     """late_commands (realtime: commands held because they came late) and timeouts, as
-    the plant last reported them; {} if the bag holds no plant health."""
+    the plant last reported them, and in realtime max_late_ms (how long after it was due the
+    latest-arriving held command came); {} if the bag holds no plant health."""
     out = {}
     for key in ('late_commands', 'timeouts'):
         try:
             out[key] = int(values[key])
         except (KeyError, ValueError):
             pass
+    try:
+        out['max_late_ms'] = float(values['max_late_ms'])
+    except (KeyError, ValueError):
+        pass
     return out
 
 
