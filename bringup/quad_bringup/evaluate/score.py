@@ -308,12 +308,17 @@ class FlightData:
                 self._decode_batch(topic, wanted[topic], classes[topic], *buf)
         others.sort(key=lambda x: (x[0], x[1]))
         for log_time, _, topic, data in others:
-            try:
-                msg = deserialize_message(data, classes[topic])
-            except _UNDECODABLE as exc:
-                self._skip(topic, exc, log_time)
-            else:
-                self._take(topic, msg, log_time)
+            self._take_serialized(topic, classes[topic], data, log_time)
+
+    def _take_serialized(self, topic, cls, data, log_time) -> None:
+        """One serialized message, message by message: deserialized and taken, or skipped
+        (counted) if it cannot be."""
+        try:
+            msg = deserialize_message(data, cls)
+        except _UNDECODABLE as exc:
+            self._skip(topic, exc, log_time)
+        else:
+            self._take(topic, msg, log_time)
 
     def _decode_batch(self, topic, type_name, cls, log_times, payloads) -> None:
         try:
@@ -321,12 +326,7 @@ class FlightData:
         except C.MessageError:
             # one is bad: this batch message by message (the per-message path's skips)
             for log_time, data in zip(log_times, payloads):
-                try:
-                    msg = deserialize_message(data, cls)
-                except _UNDECODABLE as exc:
-                    self._skip(topic, exc, log_time)
-                else:
-                    self._take(topic, msg, log_time)
+                self._take_serialized(topic, cls, data, log_time)
             return
         if topic not in self._checked:   # the bulk decoder agrees with the per-message one
             self._checked.add(topic)
@@ -400,24 +400,14 @@ class FlightData:
                 del self._pending[topic]
                 self._decode_received(topic, expected, cls, *buf)
             return
-        try:
-            decoded = deserialize_message(data, cls)
-        except _UNDECODABLE as exc:
-            self._skip(topic, exc, log_time)
-        else:
-            self._take(topic, decoded, log_time)
+        self._take_serialized(topic, cls, data, log_time)
 
     def _decode_received(self, topic, expected, cls, log_times, payloads) -> None:
         try:
             self._decode_batch(topic, expected, cls, log_times, payloads)
         except Exception:  # noqa: BLE001 - the bulk decoder disagrees: per message
             for log_time, data in zip(log_times, payloads):
-                try:
-                    decoded = deserialize_message(data, cls)
-                except _UNDECODABLE as exc:
-                    self._skip(topic, exc, log_time)
-                else:
-                    self._take(topic, decoded, log_time)
+                self._take_serialized(topic, cls, data, log_time)
 
     def finish(self) -> 'FlightData':
         """After the last received message: the same checks as a bag's (ScoreError if
