@@ -134,7 +134,11 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
             assert result.successful, (name, result.reason)
             requested.append((t_before, session.sim_time))
             assert session.wait_feedback(name), (name, session.feedback)   # a later
-            # request in the same step would win over this one
+            # request in the same step would win over this one; and the controller may
+            # still await the step the switch took effect at (its estimate not in yet):
+            # ask again only once the plant published a later step (a client starved of
+            # CPU would otherwise ask twice before the same step)
+            session.wait_sim_time(session.sim_time + 2.0 / 200)
         _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
     finally:
         session.close()
