@@ -18,7 +18,8 @@ __all__ = ['EVENT_KINDS', 'OK', 'WARN', 'ERROR', 'STALE', 'event_status', 'parse
            'health_status', 'parse_health', 'diagnostic_array']
 
 EVENT_KINDS = ('timeout', 'fallback', 'switch', 'nan', 'diverged', 'duplicate', 'late',
-               'bad_input', 'observer', 'join', 'leave')   # observer: any other event an observer core reports
+               'bad_input', 'observer', 'join', 'leave',   # observer: any other event an observer core reports
+               'overload')   # realtime plant: the machine is not keeping up with the wall clock
 _ERROR_KINDS = frozenset({'diverged', 'nan'})
 EVENT_SUFFIX = ': event'
 HEALTH_SUFFIX = ': health'

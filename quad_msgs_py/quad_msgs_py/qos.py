@@ -1,10 +1,18 @@
 """QoS profiles of the quadsitl graph, and their rosbag2 (Jazzy) metadata form.
 
-Publishers and subscribers of a topic both use ``qos_for(topic)``, so every pair matches.
+Publishers and subscribers of a topic both use ``qos_for(topic, realtime)``, so every pair
+matches. The QoS is mode-dependent (docs/protocol.md "QoS", "Realtime"): in realtime the
+estimate topics offer (and their readers request) a deadline and a liveliness lease
+(``RealtimeQoS``, from ``run.realtime``), and the nodes that act on per-step data read it
+through ``acting_reader_qos``: depth 1, so a node that falls behind gets the newest step and
+never a backlog. Writers and the recorder keep depth 1000, so the bag stays complete.
 """
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import NamedTuple
+
+from rclpy.duration import Duration
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
@@ -57,17 +65,66 @@ _BY_TOPIC = {
 }
 
 
-def qos_for(topic: str) -> QoSProfile:
-    """The QoS profile of a graph topic (estimate topics: STEP_QOS). ValueError if unknown.
+class RealtimeQoS(NamedTuple):
+    """The realtime estimate topics' deadline and liveliness lease (nanoseconds)."""
+    deadline_ns: int
+    lease_ns: int
 
-    Returns the shared module-level profile: do not modify it.
+
+def realtime_qos(config: dict) -> RealtimeQoS | None:
+    """From the resolved configuration: None in lockstep (no deadline, no lease), else
+    `run.realtime.deadline_steps` and `lease_steps` as durations at `run.rate_hz`."""
+    run = config['run']
+    if run['mode'] != 'realtime':
+        return None
+    step_ns = 1e9 / float(run['rate_hz'])
+    rt = run['realtime']
+    return RealtimeQoS(int(round(rt['deadline_steps'] * step_ns)),
+                       int(round(rt['lease_steps'] * step_ns)))
+
+
+def _with(base: QoSProfile, realtime: RealtimeQoS | None, depth: int | None = None) -> QoSProfile:
+    q = QoSProfile(history=base.history, depth=base.depth if depth is None else depth,
+                   reliability=base.reliability, durability=base.durability,
+                   liveliness=base.liveliness)
+    if realtime is not None:
+        q.deadline = Duration(nanoseconds=realtime.deadline_ns)
+        q.liveliness_lease_duration = Duration(nanoseconds=realtime.lease_ns)
+    return q
+
+
+_REALTIME_ESTIMATE_QOS: dict[RealtimeQoS, QoSProfile] = {}
+
+
+def qos_for(topic: str, realtime: RealtimeQoS | None = None) -> QoSProfile:
+    """The QoS profile of a graph topic, for its writers and its complete readers (the
+    recorder's, the plant's). ValueError if unknown. Estimate topics: STEP_QOS, in realtime
+    with the deadline and the lease of `realtime` (offered by the writer, requested by the
+    reader: a reader requesting none matches too).
+
+    Returns a shared profile: do not modify it.
     """
     q = _BY_TOPIC.get(topic)
     if q is not None:
         return q
     if _t.observer_from_topic(topic) is not None:
-        return STEP_QOS
+        if realtime is None:
+            return STEP_QOS
+        if realtime not in _REALTIME_ESTIMATE_QOS:
+            _REALTIME_ESTIMATE_QOS[realtime] = _with(STEP_QOS, realtime)
+        return _REALTIME_ESTIMATE_QOS[realtime]
     raise ValueError(f'no QoS defined for topic {topic!r}: not a quadsitl graph topic')
+
+
+def acting_reader_qos(topic: str, realtime: RealtimeQoS | None = None) -> QoSProfile:
+    """The QoS of a reader that acts on a per-step topic (an observer's inputs, the
+    controller's estimates): in lockstep qos_for(topic) (nothing may be lost: sim time waits);
+    in realtime depth 1 (the newest step only: the node skips stale ones and counts them),
+    with the estimate topics' deadline and lease."""
+    if realtime is None:
+        return qos_for(topic)
+    base = qos_for(topic, realtime)
+    return _with(base, realtime if _t.observer_from_topic(topic) is not None else None, depth=1)
 
 
 # rosbag2 Jazzy (metadata version 9) writes policies as rmw's strings and durations as

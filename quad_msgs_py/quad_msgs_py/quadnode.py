@@ -18,7 +18,7 @@ from . import diagnostics as D
 from .convert import MessageError, header_ns, raw_stamp_ns
 from . import topics as T
 from .graph import active_observers, expected_subscribers, graph_plan, is_replay
-from .qos import qos_for
+from .qos import acting_reader_qos, qos_for, realtime_qos
 
 # DDS stays on this machine unless the user opted in (set before any rclpy.init).
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -42,6 +42,9 @@ class QuadNode(Node):
             n for n in joining if n not in active_observers(config)]
         self.plan = graph_plan(self.observer_names, config['controller']['feedback'],
                                is_replay(config), run['mode'] == 'realtime')
+        self.realtime = run['mode'] == 'realtime'
+        #: realtime: the estimate topics' deadline and lease (None in lockstep)
+        self.realtime_qos = realtime_qos(config)
         self.finished = False
         self._ready_sent = False
         self._publishers_to_match: list = []
@@ -53,15 +56,21 @@ class QuadNode(Node):
     # -- construction helpers ----------------------------------------------------------
     def publisher(self, topic: str, msg_type=None):
         msg_type = msg_type or T.message_class(T.type_of(topic))
-        pub = self.create_publisher(msg_type, topic, qos_for(topic))
+        pub = self.create_publisher(msg_type, topic, qos_for(topic, self.realtime_qos))
         need = expected_subscribers(self.plan, self.get_name(), topic)
         if need:
             self._publishers_to_match.append((pub, topic, need))
         return pub
 
-    def subscription(self, topic: str, callback, raw: bool = False, msg_type=None):
+    def subscription(self, topic: str, callback, raw: bool = False, msg_type=None,
+                     acting: bool = False, event_callbacks=None):
+        """acting: a reader this node acts on step by step (realtime: depth 1, the newest
+        step; quad_msgs_py.qos.acting_reader_qos); event_callbacks: rclpy's
+        SubscriptionEventCallbacks (deadline, liveliness)."""
         msg_type = msg_type or T.message_class(T.type_of(topic))
-        return self.create_subscription(msg_type, topic, callback, qos_for(topic), raw=raw)
+        qos = (acting_reader_qos if acting else qos_for)(topic, self.realtime_qos)
+        return self.create_subscription(msg_type, topic, callback, qos, raw=raw,
+                                        event_callbacks=event_callbacks)
 
     def start_handshake(self):
         """Publish diagnostics/ready; announce readiness once every publisher has matched."""

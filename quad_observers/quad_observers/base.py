@@ -11,6 +11,14 @@ parameters, `vehicle_params(config['vehicle'])`), `rate_hz`, `sensor` (the plant
 section: variance, hold), `name` and `seed` (registry.observer_config). Optional hooks:
 `report(kind, detail)` queues an event the host publishes on /diagnostics; the host sets
 `start_step` (the graph step of the first step) before reset().
+
+step() integrates over the `dt` it is given, not the constructor's: in lockstep they are the
+same, but in realtime a node that fell behind skips stale steps and steps once over the gap
+with dt = gap / rate_hz (up to run.realtime.max_gap_steps; beyond, the host resets the core;
+quad_observers.host.ObserverHost.step). The host then advances `start_step` by the steps
+skipped, so start_step + the steps since reset() stays the graph step of the current step;
+a core that acts at particular graph steps (the EKF renews its noise states at each sensor
+hold) must still expect a gap to step over one.
 """
 from __future__ import annotations
 

@@ -207,6 +207,7 @@ class ExtendedKalmanFilter(Observer):
         self.P = np.zeros((FILTER_SIZE, FILTER_SIZE))
         self._good = (self.x.copy(), self.P.copy())
         self._steps = 0
+        self._prev_k = -1                 # the graph step of the previous step
         self._last_nis = math.nan
         self._nis_sum = 0.0
         self._nan_restores = 0
@@ -242,6 +243,7 @@ class ExtendedKalmanFilter(Observer):
         self.P = np.diag(np.concatenate([self.initial_variance, self.noise_state_variance]))
         self._good = (self.x.copy(), self.P.copy())
         self._steps = 0
+        self._prev_k = -1                 # the graph step of the previous step
         self._last_nis = math.nan
         self._nis_sum = 0.0
         self._nan_restores = 0
@@ -272,8 +274,13 @@ class ExtendedKalmanFilter(Observer):
         and whether x, P and the NIS are finite."""
         if self._steps > 0:
             self._predict(u_prev, dt)
-        if self.hold_steps is not None and k % self.hold_steps == 0:
+        # renewed when a hold boundary lies in (k_prev, k]: k % hold_steps == 0 stepping
+        # every step; over skipped steps (realtime), a renewal that was skipped is not lost
+        if self.hold_steps is not None and (
+                k % self.hold_steps == 0 if self._steps == 0 or k == self._prev_k + 1
+                else k // self.hold_steps > self._prev_k // self.hold_steps):
             self._renew_noise()
+        self._prev_k = k
         nis = self._update(y)
         return nis, _finite(self.x) and _finite(self.P) and math.isfinite(nis)
 

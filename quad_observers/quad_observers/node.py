@@ -13,6 +13,15 @@ Started into a running graph (`--join`, by `quad observer start`; docs/protocol.
 (so their writers have matched its readers and deliver every later step), then announces
 itself; the plant names the step k0 it joins at on /quad/sync/joined, and it starts there.
 It exits when the plant says it `left` (`quad observer stop`).
+
+Realtime (docs/protocol.md "Realtime"): the inputs are read with depth 1 (QuadNode's acting
+readers: the newest step only) and nothing waits. Each measurement y_j of a step after the
+last one taken is stepped at once with the newest control heard stamped at or before t_{j-1}
+(hover at j = 0 or if none was heard) and the gap since the last step taken
+(quad_observers.host.LatestInputs, ObserverHost.step's `gap`); the estimate is stamped t_j.
+The skipped steps are counted (`stale_steps` in the 1 Hz health, which is sent at the first
+step at or after each whole second); a measurement of a step already taken is not stepped.
+The truth oracle reads /quad/truth the same way. Lockstep is unchanged: every step, in order.
 """
 from __future__ import annotations
 
@@ -26,7 +35,7 @@ from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import mix
 from quad_plant.params import initial_rotor_speeds, vehicle_params
 
-from .host import ObserverHost
+from .host import LatestInputs, ObserverHost
 from .registry import load_class, observer_config
 
 MEASUREMENT_KEY = 'y'
@@ -45,17 +54,24 @@ class ObserverNode(QuadNode):
         dt = 1.0 / self.rate_hz
         self.host = ObserverHost(cls(observer_config(config, name), dt),
                                  mix(initial_rotor_speeds(config), vehicle_params(config['vehicle'])),
-                                 dt, D.EVENT_KINDS)
+                                 dt, D.EVENT_KINDS,
+                                 max_gap_steps=config['run']['realtime']['max_gap_steps'])
         self.inputs = StampMatcher(capacity=1024)
+        #: realtime: the newest inputs, the gap and the stale steps (None in lockstep)
+        self.latest = LatestInputs(self.host.hover) if self.realtime else None
+        self.pending = None             # realtime, joining: the newest (stamp, y or x) before k0
+        self.next_health_step = None    # realtime: the step of the next health (>= it)
         self.pub_estimate = self.publisher(T.estimate_topic(name))
+        # acting readers: depth 1 in realtime (the newest step); lockstep: qos_for, as before
         if self.host.uses_truth:
-            self.input_subscriptions = [self.subscription(T.TRUTH, self.on_truth, raw=True)]
+            self.input_subscriptions = [self.subscription(T.TRUTH, self.on_truth, raw=True,
+                                                          acting=True)]
         else:
             self.input_subscriptions = [
-                self.subscription(T.MEASUREMENT, self.on_measurement, raw=True),
-                self.subscription(T.CONTROL, self.on_control, raw=True)]
+                self.subscription(T.MEASUREMENT, self.on_measurement, raw=True, acting=True),
+                self.subscription(T.CONTROL, self.on_control, raw=True, acting=True)]
         self.listen_sync(on_joined=self.on_joined)
-        self.next_step = None           # step index of the next estimate
+        self.next_step = None           # step index of the next estimate (realtime: k0 joining)
         self.last_y = None
         self.last_u = None
         self.start_handshake()
@@ -70,6 +86,8 @@ class ObserverNode(QuadNode):
         if y is None:
             return
         self.last_y = y
+        if self.realtime:
+            return self.step_now(stamp, y)
         if not self.put_first(self.inputs, MEASUREMENT_KEY, stamp, y, 'measurement'):
             return
         if self.next_step is None and not self.joining:
@@ -84,6 +102,10 @@ class ObserverNode(QuadNode):
         last = self.last_u if self.last_u is not None else self.host.hover
         u = self.decode(W.decode_control, data, stamp, 'control', last)
         self.last_u = u
+        if self.realtime:
+            if not self.latest.put_control(self.step_of(stamp), u):
+                self.event('duplicate', f'second control stamped {stamp} ns ignored', stamp)
+            return
         if self.put_first(self.inputs, CONTROL_KEY, stamp, u, 'control'):
             self.try_step()
 
@@ -91,6 +113,11 @@ class ObserverNode(QuadNode):
         self.heard.add(T.TRUTH)
         stamp = self.stamp_of_msg(data, 'truth')
         if stamp is None:
+            return
+        if self.realtime:
+            x = self.decode(W.decode_odometry, data, stamp, 'truth')
+            if x is not None:
+                self.step_now(stamp, x)
             return
         if self.joining and (self.next_step is None or self.step_of(stamp) < self.next_step):
             return
@@ -106,6 +133,11 @@ class ObserverNode(QuadNode):
             self.finished = True
         elif self.joining and self.next_step is None:
             self.next_step = change['step']
+            if self.realtime:
+                pending, self.pending = self.pending, None
+                if pending is not None:
+                    self.step_now(*pending)
+                return
             self.inputs.discard_before(C.stamp_ns(self.next_step - 1, self.rate_hz))
             self.try_step()
 
@@ -137,6 +169,28 @@ class ObserverNode(QuadNode):
             self.inputs.discard_before(C.stamp_ns(k - 1, self.rate_hz))
             self.publish(stamp, result)
 
+    def step_now(self, stamp: int, value):
+        """Realtime: step j of `stamp` at once (y_j, or x_j for the truth oracle) unless a
+        step at or after j was taken already; the skipped steps are stale."""
+        j = self.step_of(stamp)
+        if self.joining and (self.next_step is None or j < self.next_step):
+            if self.next_step is None:
+                self.pending = (stamp, value)          # stepped when k0 is known, if >= k0
+            return
+        gap = self.latest.gap(j)
+        if gap is None:                                # a step already taken: not stepped
+            if j == self.latest.last_step:
+                what = 'truth' if self.host.uses_truth else 'measurement'
+                self.event('duplicate', f'second {what} stamped {stamp} ns ignored', stamp)
+            return
+        if self.host.uses_truth:
+            result = self.host.truth(j, value)
+        else:
+            result = self.host.step(j, value, self.latest.control_for(j), gap)
+        if result.done:
+            self.latest.taken(j)
+        self.publish(stamp, result)
+
     def publish(self, stamp: int, result):
         """The step's events, then its estimate (if any) and, once a second, the health."""
         for kind, detail in result.reports():
@@ -145,8 +199,20 @@ class ObserverNode(QuadNode):
             return
         self._last_stamp_ns = stamp
         self.pub_estimate.publish(W.encode_odometry(result.estimate, stamp))
-        if result.k % int(round(self.rate_hz)) == 0:
-            self.health(stamp, self.host.diagnostics(result.k))
+        rate = int(round(self.rate_hz))
+        if not self.realtime:
+            if result.k % rate == 0:
+                self.health(stamp, self.host.diagnostics(result.k))
+            return
+        # realtime: a whole second's step may have been skipped: the first step at or after it
+        if self.next_health_step is None:
+            self.next_health_step = -(-result.k // rate) * rate
+        if result.k >= self.next_health_step:
+            values = self.host.diagnostics(result.k)
+            values['stale_steps'] = self.latest.stale_steps
+            values['old_inputs'] = self.latest.old_inputs
+            self.health(stamp, values)
+            self.next_health_step = (result.k // rate + 1) * rate
 
 
 def _arguments(parser):

@@ -1,7 +1,8 @@
 """The plant node: publishes step k, waits for the graph (lockstep) or the wall clock
 (realtime), applies the rotor command and integrates to k+1. Core: quad_plant.plant.Plant;
 the lockstep rules: quad_plant.barrier.LockstepBarrier (docs/protocol.md "Lockstep"). This
-node keeps the ROS side: subscriptions, the startup handshake, the realtime timer, and the
+node keeps the ROS side: subscriptions, the startup handshake, the realtime timer (paced by
+quad_plant.pacer: catch-up, slips, the overload warning, the command hold limit), and the
 wait for an observer started in flight (docs/protocol.md "Observers in flight") until it
 announced itself ready and this node's reader of its estimates matched its writer.
 """
@@ -18,6 +19,7 @@ from quad_msgs_py.qos import qos_for
 from quad_msgs_py.quadnode import QuadNode, node_main
 
 from .barrier import CONTROLLER, LockstepBarrier
+from .pacer import CommandHoldLimit, OverloadMonitor, RealtimePacer
 from .params import initial_rotor_speeds
 from .plant import Plant, steps_for
 
@@ -56,6 +58,11 @@ class PlantNode(QuadNode):
         # worst lateness of a held command that arrived after all (docs/protocol.md "Realtime").
         self.held_since: dict[int, float] = {}
         self.max_late_s = 0.0
+        if not self.lockstep:
+            rt = run['realtime']
+            self.pacer = RealtimePacer(self.rate_hz, rt['max_catch_up_steps'])
+            self.overload = OverloadMonitor(self.rate_hz)
+            self.hold_limit = CommandHoldLimit(rt['command_hold_limit_steps'])
         self.created = time.monotonic()
         if handshake:
             self.start_handshake()
@@ -136,12 +143,23 @@ class PlantNode(QuadNode):
             # The 1 Hz health of step k, sent as the plant leaves step k: off the step's
             # critical path (in realtime a burst of work at step k made its command late).
             self.report_health()
+            if not self.lockstep:
+                self.check_overload()
         stamp = C.stamp_ns(self.k, self.rate_hz)
         cmd = self.commands.get(CONTROLLER, stamp)
         if cmd is None:                   # late (realtime) or its sender dropped: held
             self.late_commands += 1
             if not self.lockstep:
                 self.held_since[self.k] = time.monotonic()
+                # the newest command instead of the held one: step k-1's, if it came after
+                # the plant left k-1 (a controller running a step behind still controls)
+                cmd = self.commands.get(CONTROLLER, C.stamp_ns(self.k - 1, self.rate_hz))
+        if not self.lockstep and self.hold_limit.left(cmd is None):
+            n = self.hold_limit.held
+            reason = (f'no command from the controller for {n} steps ({n / self.rate_hz:.2f} s): '
+                      f'flight stopped before the held command loses the vehicle')
+            self.event('timeout', reason)
+            return self.end('aborted', reason)
         self.last_cmd = cmd = self.last_cmd if cmd is None else cmd
         self.commands.discard_before(stamp)
         if self.k >= self.n_steps - 1:
@@ -183,7 +201,17 @@ class PlantNode(QuadNode):
                   'timeouts': self.barrier.timeouts, 'waiting_for': len(self.barrier.observers)}
         if not self.lockstep:
             values['max_late_ms'] = round(self.max_late_s * 1e3, 3)
+            values['sim_lag_ms'] = round(self.pacer.sim_lag_ms, 3)
+            values['max_sim_lag_ms'] = round(self.pacer.max_sim_lag_ms, 3)
+            values['slipped_steps'] = self.pacer.slipped_steps
         self.health(C.stamp_ns(max(self.k, 0), self.rate_hz), values)
+
+    def check_overload(self):
+        """Realtime, at the 1 Hz health: warn early when the machine is not keeping up."""
+        detail = self.overload.check(self.k, self.late_commands, self.pacer.slipped_steps,
+                                     self.pacer.sim_lag_ms)
+        if detail is not None:
+            self.event('overload', detail)
 
     def end(self, outcome: str, reason: str):
         self.ended = True
@@ -215,11 +243,20 @@ class PlantNode(QuadNode):
         self.barrier.start()
         self.get_logger().info(f'all {len(self.expected)} nodes ready: step 0 '
                                f'({self.config["run"]["mode"]})')
-        self.publish_step()
         if self.lockstep:
+            self.publish_step()
             self.try_advance()
         else:       # realtime: a late command is held and counted, not awaited
-            self.create_timer(1.0 / self.rate_hz, lambda: self.ended or self.advance())
+            self.pacer.start()
+            self.publish_step()
+            self.create_timer(1.0 / self.rate_hz, self.on_tick)
+
+    def on_tick(self):
+        """Realtime: take the steps that are due (quad_plant.pacer.RealtimePacer)."""
+        for _ in range(0 if self.ended else self.pacer.due()):
+            if self.ended:
+                break
+            self.advance()
 
 
 def main(argv=None):

@@ -70,11 +70,14 @@ class FilteredDifferentiator:
     def reset(self):
         self.filtered = None
 
-    def __call__(self, u: float) -> float:
+    def __call__(self, u: float, dt: float | None = None) -> float:
+        """The derivative of u; the filter advances by the step's dt (None: the default dt,
+        else a longer step across skipped steps, realtime)."""
         if self.filtered is None:
             self.filtered = u
         derivative = self.wc * (u - self.filtered)
-        self.filtered += self.alpha * (u - self.filtered)
+        alpha = self.alpha if dt is None else 1.0 - math.exp(-self.wc * dt)
+        self.filtered += alpha * (u - self.filtered)
         return derivative
 
 
@@ -127,8 +130,10 @@ class SlidingModeController:
         self._last_rotor_cmd = rotor_cmd
         self._gyro = gyro_speed(rotor_cmd)
 
-    def step(self, t: float, x_hat) -> ControlOutput:
-        """u_k from the estimate of t_k. Updates the integrators (one Euler step)."""
+    def step(self, t: float, x_hat, dt: float | None = None) -> ControlOutput:
+        """u_k from the estimate of t_k. Updates the integrators (one Euler step) and the
+        reference filters over dt: the configured step (None), or the time since the last
+        step computed when steps were skipped (realtime, docs/protocol.md "Realtime")."""
         m, g = self.model.mass, self.model.gravity
         p = self.model
         if isinstance(x_hat, np.ndarray) and x_hat.dtype == np.float64 and x_hat.ndim == 1:
@@ -137,7 +142,9 @@ class SlidingModeController:
             x = [float(v) for v in x_hat]
         ref = self.reference.at(t)
         kp, kd, ks, pb = self.kp, self.kd, self.ks, self.boundary
-        integral, dt = self.integral, self.dt
+        integral = self.integral
+        step_dt = dt
+        dt = self.dt if dt is None else float(dt)
         (x_d, y_d, z_d), (xdot_d, ydot_d, zdot_d) = ref.position, ref.velocity
         xdd_d, ydd_d, zdd_d = ref.acceleration
 
@@ -184,10 +191,10 @@ class SlidingModeController:
         arg = arg if arg < 1.0 else 1.0
         theta_d = math.asin(arg if arg > -1.0 else -1.0)
         diff = self._diff
-        phid_d = diff[0](phi_d)
-        phidd_d = diff[1](phid_d)
-        thetad_d = diff[2](theta_d)
-        thetadd_d = diff[3](thetad_d)
+        phid_d = diff[0](phi_d, step_dt)
+        phidd_d = diff[1](phid_d, step_dt)
+        thetad_d = diff[2](theta_d, step_dt)
+        thetadd_d = diff[3](thetad_d, step_dt)
 
         # Attitude (k = 7, 9, 11): eq. (36) with the desired angle accelerations plus
         # kd edot + ks sat(s) + kp e of each channel.

@@ -8,13 +8,18 @@ quad_smc.selector.FeedbackSelector; this node hands it every observer's estimate
 the ones it uses are deserialized; observers started later from the launcher's `add` on)
 and publishes its decisions.
 
-Realtime: the plant steps on the wall clock and the controller runs behind it. It hears
-/clock and reports, in its 1 Hz health, `lag_steps` (the plant's latest step minus the step
-it just computed) and `max_lag_steps` over the flight; a `switch` event names that lag.
+Realtime (docs/protocol.md "Realtime"): the plant steps on the wall clock and the controller
+runs behind it. It reads the estimates with depth-1 readers and computes the feedback's newest
+(skipped steps are stale: counted, and the core steps over the gap); the estimate topics'
+QoS deadline and liveliness events go to the selector, which falls back within a few steps.
+It hears /clock and reports, in its 1 Hz health, `lag_steps` (the plant's latest step minus
+the step it just computed), `max_lag_steps`, `stale_steps` and the deadline misses heard per
+observer; a `switch` event names the lag.
 """
 from __future__ import annotations
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import String
 
 from quad_msgs_py import convert as C
@@ -35,7 +40,11 @@ class ControllerNode(QuadNode):
         self.core = SlidingModeController(ctrl, controller_model(config), 1.0 / self.rate_hz)
         self.selector = FeedbackSelector(ctrl['feedback'], self.observer_names,
                                          ctrl['fallback_order'], ctrl['fallback_timeout_s'],
-                                         stamp_of=lambda k: C.stamp_ns(k, self.rate_hz))
+                                         stamp_of=lambda k: C.stamp_ns(k, self.rate_hz),
+                                         realtime=self.realtime,
+                                         deadline_grace_steps=config['run']['realtime'][
+                                             'deadline_grace_steps'])
+        self.next_health_step = 0
         self.pub_control = self.publisher(T.CONTROL)
         self.pub_rotor_cmd = self.publisher(T.ROTOR_CMD)
         self.pub_reference = self.publisher(T.REFERENCE)
@@ -48,7 +57,6 @@ class ControllerNode(QuadNode):
         self.create_timer(0.05, self.on_watchdog)
         self.clock_step = None                  # realtime: the plant's latest step heard
         self.max_lag_steps = 0
-        self.realtime = config['run']['mode'] == 'realtime'
         if self.realtime:
             self.subscription(T.CLOCK, self.on_clock, raw=True)
         self.start_handshake()
@@ -66,8 +74,15 @@ class ControllerNode(QuadNode):
         return 0 if self.clock_step is None else max(0, self.clock_step - k)
 
     def subscribe_estimates(self, name: str):
+        events = None
+        if self.realtime:
+            events = SubscriptionEventCallbacks(
+                deadline=lambda info, n=name: self.follow(
+                    self.selector.deadline_missed(n, self.decode_estimate)),
+                liveliness=lambda info, n=name: self.follow(
+                    self.selector.liveliness(n, info.alive_count > 0, self.decode_estimate)))
         self.subscription(T.estimate_topic(name), lambda data, n=name: self.on_estimate(n, data),
-                          raw=True)
+                          raw=True, acting=True, event_callbacks=events)
 
     def on_membership(self, change: dict):
         if change['action'] == M.ADD and self.selector.add(change['name']):
@@ -109,7 +124,11 @@ class ControllerNode(QuadNode):
     def report(self, event: Event):
         if event.feedback is not None:
             self.pub_feedback.publish(String(data=event.feedback))
-        self.event(event.kind, event.detail, event.stamp)
+        detail = event.detail
+        if event.kind == 'fallback' and self.clock_step is not None:
+            # realtime: when it happened, in steps of the plant's clock (as heard here)
+            detail += f"; the plant's clock at step {self.clock_step}"
+        self.event(event.kind, detail, event.stamp)
 
     def follow(self, event: Event | None):
         """A fallback (or none): report it and compute on."""
@@ -125,17 +144,24 @@ class ControllerNode(QuadNode):
                 continue
             k, stamp = decision.step, decision.stamp
             self._last_stamp_ns = stamp
-            out = self.core.step(k / self.rate_hz, decision.estimate)
+            # (realtime: over the skipped steps too; None: the configured step, lockstep)
+            dt = (decision.skipped + 1) / self.rate_hz if decision.skipped else None
+            out = self.core.step(k / self.rate_hz, decision.estimate, dt)
             self.pub_rotor_cmd.publish(W.encode_rotors(
                 out.rotor_cmd, rotor_thrusts(out.rotor_cmd, self.core.model), stamp))
             self.pub_control.publish(W.encode_control(out.U, stamp))
             self.pub_reference.publish(W.encode_odometry(out.reference, stamp))
             if self.clock_step is not None:
                 self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))
-            if k % int(round(self.rate_hz)) == 0:
+            if k >= self.next_health_step:   # once a second (realtime: skips included)
+                self.next_health_step = (k // int(round(self.rate_hz)) + 1) * int(round(self.rate_hz))
                 values = {'step': k, 'U1': float(out.U[0])}
-                if self.realtime:          # (0 until the first /clock is heard)
-                    values.update(lag_steps=self.lag_steps(k), max_lag_steps=self.max_lag_steps)
+                if self.realtime:          # (lag: 0 until the first /clock is heard)
+                    values.update(lag_steps=self.lag_steps(k), max_lag_steps=self.max_lag_steps,
+                                  stale_steps=self.selector.stale_steps,
+                                  deadline_misses=sum(self.selector.deadline_misses.values()))
+                    values.update({f'deadline_misses.{n}': c
+                                   for n, c in self.selector.deadline_misses.items()})
                 self.health(stamp, values)
 
 

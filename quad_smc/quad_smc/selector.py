@@ -16,6 +16,21 @@ Python class, no ROS, driven by the controller node (quad_smc.node) and the in-p
 Fallback takes the first observer of the fallback order (then any other) that has step k.
 The clock is injected (`clock()` in seconds, time.monotonic by default); `stamp_of(k)` is the
 stamp of step k (the key estimates are held by).
+
+Realtime (`realtime=True`, docs/protocol.md "Realtime"): nothing waits, so
+- decide() computes the feedback's newest estimate at or after the awaited step and skips the
+  steps before it (Compute.skipped; counted in `stale_steps`);
+- failure is detected in steps by the middleware: deadline_missed() (the estimate topic's
+  QoS deadline) and liveliness() (its lease) are fed from the controller's subscription
+  events. The feedback missing its deadline falls back at once to the first healthy
+  candidate in the order (publishing: live, not itself missing its deadline), provided some
+  healthy candidate is at least two steps newer than the feedback's latest: when every
+  observer is silent, e.g. the plant or this node stalled, nobody is to blame and nothing
+  changes; the deadline fires again one period later. The first `deadline_grace_steps` are
+  start-up (the graph's first seconds jitter more), when only liveliness falls back. The
+  feedback losing liveliness falls
+  back to the first healthy candidate. Either way decide() then computes the new feedback's
+  newest estimate when it is in; a non-finite one falls back again.
 """
 from __future__ import annotations
 
@@ -37,10 +52,12 @@ class Event(NamedTuple):
 
 
 class Compute(NamedTuple):
-    """Compute step k from this estimate of the feedback observer."""
+    """Compute step k from this estimate of the feedback observer (realtime: `skipped`
+    steps before it were stale and are not computed)."""
     step: int
     stamp: int
     estimate: object
+    skipped: int = 0
 
 
 def _as_is(name, stamp, payload):
@@ -49,8 +66,13 @@ def _as_is(name, stamp, payload):
 
 class FeedbackSelector:
     def __init__(self, feedback: str, observers, fallback_order, fallback_timeout_s: float,
-                 stamp_of=lambda k: k, capacity: int = 256, clock=time.monotonic):
+                 stamp_of=lambda k: k, capacity: int = 256, clock=time.monotonic,
+                 realtime: bool = False, deadline_grace_steps: int = 0):
+        """realtime: the realtime policy (module docstring); deadline_grace_steps: the steps of
+        start-up during which a missed deadline does not fall back (liveliness still does)."""
         self.feedback = feedback
+        self.realtime = bool(realtime)
+        self.deadline_grace_steps = int(deadline_grace_steps)
         self.observers = list(observers)               # the candidates: heard, not left
         self.order = [n for n in fallback_order if n in self.observers]
         self.fallback_timeout_s = float(fallback_timeout_s)
@@ -63,6 +85,13 @@ class FeedbackSelector:
         self.feedback_since = 0                        # the step the feedback took over
         self.requested = None                          # (name, step awaited, lag in steps)
         self.waiting_since = None                      # another observer delivered next_step
+        # realtime: who is missing its deadline now (until its next estimate), who lost
+        # liveliness (until regained); the feedback lost with no candidate yet; steps skipped
+        self.missed: set[str] = set()
+        self.not_alive: set[str] = set()
+        self.feedback_lost: str | None = None
+        self.stale_steps = 0
+        self.deadline_misses: dict[str, int] = {}
 
     # -- inputs --------------------------------------------------------------------------
     def add(self, name: str) -> bool:
@@ -100,10 +129,12 @@ class FeedbackSelector:
                          f'steps ahead of the controller; ignored')
         self.latest_step[name] = max(self.latest_step[name], k)
         self.latest_wall[name] = self.clock()
+        self.missed.discard(name)
         if not self.estimates.put(name, stamp, payload):
             return Event('duplicate', f'second estimate of {name} stamped {stamp} ns ignored',
                          stamp)
-        if k == self.next_step and self.waiting_since is None:
+        if (k == self.next_step or (self.realtime and k > self.next_step)) \
+                and self.waiting_since is None:
             self.waiting_since = self.clock()
         return True
 
@@ -134,18 +165,68 @@ class FeedbackSelector:
                 lagging = f', {lag} steps behind the plant\'s clock' if lag else ''
                 return self._change(name, 'switch',
                                     f'requested while step {awaited} was awaited{lagging}')
-        if not self.estimates.has(self.feedback, stamp):
+        skipped = 0
+        if self.realtime:
+            if self.feedback_lost is not None:
+                # the feedback lost liveliness: the first healthy candidate that delivers
+                event = self._fall_back(self.feedback_lost, decode)
+                if event is not None:
+                    return event
+            newest = self._newest(self.feedback)
+            if newest is None:
+                return None
+            skipped = newest - k
+            k, stamp = newest, self.stamp_of(newest)
+        elif not self.estimates.has(self.feedback, stamp):
             return None
         x_hat = self._estimate(self.feedback, stamp, decode)
         if x_hat is None:
             return self._fall_back(f'{self.feedback} published a bad estimate for step {k}',
                                    decode)
+        self.stale_steps += skipped
         self.next_step = k + 1
         after = self.stamp_of(k + 1)
         self.estimates.discard_before(after)
         self.waiting_since = (self.clock() if any(self.estimates.has(n, after)
                                                   for n in self.observers) else None)
-        return Compute(k, stamp, x_hat)
+        return Compute(k, stamp, x_hat, skipped)
+
+    # -- realtime: the middleware's verdicts -------------------------------------------------
+    def deadline_missed(self, name: str, decode=_as_is) -> Event | None:
+        """The estimate topic of `name` missed its QoS deadline: a `fallback` Event (then
+        decide()) if it feeds and a healthy candidate is ahead of it, else None."""
+        if name not in self.observers:
+            return None
+        self.missed.add(name)
+        self.deadline_misses[name] = self.deadline_misses.get(name, 0) + 1
+        if name != self.feedback or self.latest_step.get(name, -1) < self.deadline_grace_steps:
+            return None                # (start-up: not a failure)
+        return self._fall_back(f'{name} missed its deadline after its estimate for step '
+                               f'{self.latest_step[name]}', decode,
+                               ahead_of=self.latest_step[name] + 1)
+
+    def liveliness(self, name: str, alive: bool, decode=_as_is) -> Event | None:
+        """The writer of `name`'s estimates lost (alive=False) or regained liveliness."""
+        if name not in self.observers:
+            return None
+        if alive:
+            self.not_alive.discard(name)
+            if name == self.feedback:
+                self.feedback_lost = None
+            return None
+        self.not_alive.add(name)
+        if name != self.feedback:
+            return None
+        why = f'{name} lost liveliness after its estimate for step {self.latest_step[name]}'
+        event = self._fall_back(why, decode)
+        if event is None:
+            self.feedback_lost = why      # fall back to the first candidate that delivers
+        return event
+
+    def _newest(self, name: str) -> int | None:
+        """The newest step held for `name` if not computed yet (realtime acts on it), or None."""
+        k = self.latest_step.get(name, -1)
+        return k if k >= self.next_step and self.estimates.has(name, self.stamp_of(k)) else None
 
     def check(self, decode=_as_is) -> Event | None:
         """The lateness fallback: a `fallback` Event (then decide()), or None."""
@@ -175,13 +256,26 @@ class FeedbackSelector:
         return Event(kind, f'{old} -> {name} at step {self.next_step}: {why}',
                      self.stamp_of(self.next_step), feedback=name)
 
-    def _fall_back(self, why: str, decode) -> Event | None:
+    def _fall_back(self, why: str, decode, ahead_of: int = -1) -> Event | None:
         """Switch to the first observer (fallback order first) that has the current step;
-        None if nobody has it yet (the next estimate that arrives is checked again)."""
-        stamp = self.stamp_of(self.next_step)
-        others = [n for n in self.order + self.observers
-                  if n != self.feedback and n in self.observers]
-        for name in dict.fromkeys(others):
-            if self._estimate(name, stamp, decode) is not None:
-                return self._change(name, 'fallback', why)
-        return None
+        None if nobody has it yet (the next estimate that arrives is checked again).
+        Realtime: the first healthy one (live, meeting its deadline) with a finite estimate
+        at or after the current step (and after step `ahead_of`), at its newest."""
+        others = list(dict.fromkeys(n for n in self.order + self.observers
+                                    if n != self.feedback and n in self.observers))
+        if not self.realtime:
+            for name in others:
+                if self._estimate(name, self.stamp_of(self.next_step), decode) is not None:
+                    return self._change(name, 'fallback', why)
+            return None
+        # Healthy: publishing (heard, not missing its deadline, live). The feedback is to
+        # blame only if a healthy candidate is ahead of it; the choice then follows the order,
+        # whether or not the candidate's next estimate is in yet (a candidate a step behind
+        # the others at that instant, e.g. in the hiccup a killed process causes, is as good:
+        # decide() computes its newest estimate when it comes, and a bad one falls back on).
+        healthy = [name for name in others if name not in self.missed
+                   and name not in self.not_alive and self.latest_step.get(name, -1) >= 0]
+        if not any(self.latest_step[name] > ahead_of for name in healthy):
+            return None
+        self.feedback_lost = None
+        return self._change(healthy[0], 'fallback', why)

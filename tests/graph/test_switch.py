@@ -92,18 +92,23 @@ def test_switch_order_covers_every_ordered_pair():
     assert sorted(pairs) == sorted((a, b) for a in OBSERVERS for b in OBSERVERS if a != b)
 
 
-def replay_controller(cfg: dict, data, schedule: dict[int, str], n: int):
-    """The controller core re-run offline on the bag's estimates: feedback observer per
-    step from the switch schedule {step: new feedback}; integrators never reset. Returns
-    the (n, 4) control U it computes."""
+def replay_controller(cfg: dict, data, schedule: dict[int, str], steps):
+    """The controller core re-run offline on the bag's estimates over the steps it computed
+    (realtime: a skipped step is stepped over, docs/protocol.md "Realtime"): feedback
+    observer per step from the switch schedule {step: new feedback, from that step on};
+    integrators never reset. Returns the (len(steps), 4) control U it computes."""
     from quad_smc.controller import SlidingModeController, controller_model
     rate = cfg['run']['rate_hz']
     core = SlidingModeController(cfg['controller'], controller_model(cfg), 1.0 / rate)
     feedback = cfg['controller']['feedback']
-    out = np.zeros((n, 4))
-    for k in range(n):
-        feedback = schedule.get(k, feedback)
-        out[k] = core.step(k / rate, data.estimates[feedback][C.stamp_ns(k, rate)]).U
+    out = np.zeros((len(steps), 4))
+    previous = -1
+    for i, k in enumerate(steps):
+        for s in range(previous + 1, k + 1):
+            feedback = schedule.get(s, feedback)
+        dt = None if k - previous == 1 else (k - previous) / rate
+        out[i] = core.step(k / rate, data.estimates[feedback][C.stamp_ns(k, rate)], dt).U
+        previous = k
     return out
 
 
@@ -187,17 +192,22 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
     cfg = json.loads((out / 'config.json').read_text())
     data = FlightData(out / 'flight')
     schedule = {step: new for _, new, step in switches}
-    rerun = replay_controller(cfg, data, schedule, n)
-    recorded = np.array([data.control[C.stamp_ns(k, 200)] for k in range(n)])
+    computed = sorted(int(round(st * 200 / 1e9)) for st in data.control.stamps)
+    if mode == 'lockstep':
+        assert computed == list(range(n))
+    rerun = replay_controller(cfg, data, schedule, computed)
+    recorded = np.array([data.control[C.stamp_ns(k, 200)] for k in computed])
     assert np.max(np.abs(rerun - recorded)) < 1e-9
     for step in schedule:
-        assert np.array_equal(rerun[step], recorded[step]), step
+        if step in computed:
+            i = computed.index(step)
+            assert np.array_equal(rerun[i], recorded[i]), step
     # ... and a reset at a switch would have shown: a fresh core's command differs there.
     from quad_smc.controller import SlidingModeController, controller_model
-    first = switches[0][2]
+    first = next(k for k in computed if k >= switches[0][2])
     fresh = SlidingModeController(cfg['controller'], controller_model(cfg), 1.0 / 200).step(
         first / 200, data.estimates[switches[0][1]][C.stamp_ns(first, 200)]).U
-    assert np.max(np.abs(fresh - recorded[first])) > 1e-3
+    assert np.max(np.abs(fresh - data.control[C.stamp_ns(first, 200)])) > 1e-3
 
     # Tracking and tilt: switching adds no transient of its own. The graph issue's bounds
     # (3x the truth-fed tracking, tilt 0.5 rad) are not the yardstick over this short

@@ -118,7 +118,8 @@ def test_cores_do_not_import_quad_bringup(package):
     assert users == []
 
 
-@pytest.mark.parametrize('module', ['quad_plant.barrier', 'quad_plant.plant', 'quad_plant.angles',
+@pytest.mark.parametrize('module', ['quad_plant.barrier', 'quad_plant.pacer', 'quad_plant.plant',
+                                    'quad_plant.angles',
                                     'quad_smc.selector', 'quad_smc.controller',
                                     'quad_observers.host', 'quad_observers.nn_observer',
                                     'quad_observers.smo', 'quad_observers.ekf',

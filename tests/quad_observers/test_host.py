@@ -196,3 +196,73 @@ def test_the_host_imports_no_ros():
             'print(sorted(m for m in sys.modules if "rclpy" in m or m.endswith("_msgs")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == '[]'
+
+
+# -- realtime gaps (ObserverHost.step's gap; the cores in tests/quad_observers/test_gaps.py) --
+def test_a_gap_is_one_step_of_dt_times_the_gap(host, core):
+    host = ObserverHost(core, HOVER, DT, KINDS, max_gap_steps=5)
+    host.step(0, y_of(0), HOVER, gap=7)                     # the first step: reset, dt
+    assert [c[0] for c in core.calls] == ['reset', 'step'] and core.calls[-1][3] == DT
+    host.step(1, y_of(1), u_of(0), gap=1)
+    assert core.calls[-1][3] == DT                          # exactly the constructor's dt
+    result = host.step(4, y_of(4), u_of(3), gap=3)
+    assert core.calls[-1][3] == 3 * DT and result.reports() == []
+    result = host.step(9, y_of(9), u_of(8), gap=5)          # max_gap_steps: still one step
+    assert [c[0] for c in core.calls] == ['reset', 'step', 'step', 'step', 'step']
+    assert core.calls[-1][3] == 5 * DT and result.reports() == [] and host.steps == 4
+
+
+def test_a_gap_beyond_max_gap_steps_resets_from_y_and_is_a_late_event(core):
+    host = ObserverHost(core, HOVER, DT, KINDS + ('late',), max_gap_steps=5)
+    host.step(0, y_of(0), HOVER)
+    result = host.step(6, y_of(6), u_of(5), gap=6)
+    assert [c[0] for c in core.calls] == ['reset', 'step', 'reset', 'step']
+    assert core.calls[2][1] == 6 == core.start_step
+    assert np.array_equal(core.calls[2][2], y_of(6)) and np.array_equal(core.calls[2][3], u_of(5))
+    assert core.calls[-1][3] == DT and np.array_equal(result.estimate[0::2], y_of(6))
+    assert result.done and result.reports() == [(
+        'late', 'step 6: 5 steps skipped (a gap of 6 steps, more than '
+                'run.realtime.max_gap_steps = 5): the core was reset from y_k')]
+    # a bad input at such a step: no reset, no late event, start_step as it was
+    result = host.step(20, np.r_[y_of(20)[:5], math.nan], u_of(19), gap=14)
+    assert not result.done and [kind for kind, _ in result.reports()] == ['bad_input']
+    assert core.start_step == 6 and len(core.calls) == 4
+
+
+def test_a_late_reset_keeps_the_nan_guard(core):
+    core.bad = {2: np.full(12, math.nan)}
+    host = ObserverHost(core, HOVER, DT, KINDS + ('late',), max_gap_steps=2)
+    host.step(0, y_of(0), HOVER)
+    result = host.step(3, y_of(3), u_of(2), gap=3)
+    assert result.estimate is None and result.done
+    assert [kind for kind, _ in result.reports()] == ['late', 'nan']
+
+
+@pytest.mark.parametrize('gap', [0, -1, 1.5, True, None])
+def test_a_bad_gap_is_refused(host, gap):
+    with pytest.raises(ValueError, match='gap must be an integer >= 1'):
+        host.step(0, y_of(0), HOVER, gap=gap)
+    assert host.step(0, y_of(0), HOVER, gap=np.int64(1)).done      # any integer type
+
+
+@pytest.mark.parametrize('value', [0, -3, 2.0, True, None])
+def test_max_gap_steps_must_be_a_positive_integer(core, value):
+    with pytest.raises(ValueError, match='max_gap_steps'):
+        ObserverHost(core, HOVER, DT, KINDS, max_gap_steps=value)
+    assert ObserverHost(core, HOVER, DT).max_gap_steps == 20       # the config's default
+
+
+def test_a_gap_advances_start_step_by_the_steps_skipped(host, core):
+    """start_step + the core's steps since reset stays the graph step (a core that counts
+    its steps: the EKF's noise hold phase)."""
+    host.step(10, y_of(10), u_of(9))
+    host.step(11, y_of(11), u_of(10))
+    assert core.start_step == 10
+    host.step(14, y_of(14), u_of(13), gap=3)
+    assert core.start_step == 12 == 14 - 2                  # 2 steps since reset, at step 14
+    result = host.step(17, np.r_[y_of(17)[:5], math.nan], u_of(16), gap=3)
+    assert not result.done and core.start_step == 12        # not consumed: as it was
+    host.step(17, y_of(17), u_of(16), gap=3)
+    assert core.start_step == 14 == 17 - 3
+    host.step(18, y_of(18), u_of(17))
+    assert core.start_step == 14                            # lockstep: never touched

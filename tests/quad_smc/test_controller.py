@@ -338,3 +338,26 @@ def test_combined_tilt_command_never_exceeds_limit(max_tilt):
     tilt = np.arccos(np.cos(R[:, 6]) * np.cos(R[:, 8]))
     assert tilt.max() <= max_tilt + 1e-12
     assert tilt.max() > max_tilt - 1e-6
+
+
+def test_a_step_over_skipped_steps_advances_integrators_and_filters_by_the_gap():
+    """Realtime skips stale steps (docs/protocol.md "Realtime"): step(t, x, dt) integrates
+    over dt; dt = the configured step is exactly the default step."""
+    from quad_bringup.config import default_config
+    from quad_smc.controller import SlidingModeController, controller_model
+    cfg = default_config()
+    a, b, c = (SlidingModeController(cfg['controller'], controller_model(cfg), 0.005)
+               for _ in range(3))
+    x_hat = np.zeros(12)
+    x_hat[[0, 2, 6]] = 0.2, -0.1, 0.05
+    for k in range(4):
+        ua = a.step(k * 0.005, x_hat)
+        ub = b.step(k * 0.005, x_hat, 0.005)
+        assert np.array_equal(ua.U, ub.U) and a.integral == b.integral
+    c.step(0.0, x_hat)
+    uc = c.step(0.015, x_hat, 0.015)   # steps 1, 2 skipped
+    # constant errors integrate exactly over the gap; the attitude ones nearly (the desired
+    # angles' filters step once, over 3 dt); z's ramp error by the rectangle rule
+    assert c.integral[0:2] == pytest.approx(a.integral[0:2], rel=1e-12)
+    assert c.integral[3:5] == pytest.approx(a.integral[3:5], rel=0.01)
+    assert uc.U == pytest.approx(ua.U, rel=0.02, abs=1e-9)

@@ -273,3 +273,155 @@ def test_the_selector_imports_no_ros():
             'print(sorted(m for m in sys.modules if "rclpy" in m or m.endswith("_msgs")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == '[]'
+
+
+# -- realtime: newest step, deadline and liveliness (docs/protocol.md "Realtime") ----------
+def make_rt(clock, feedback='smo', observers=('mlnn', 'shlnn', 'ekf', 'smo'),
+            order=('ekf', 'smo', 'shlnn', 'mlnn')):
+    return FeedbackSelector(feedback, list(observers), list(order), TIMEOUT_S, stamp_of=stamp_of,
+                            clock=clock, realtime=True)
+
+
+def test_realtime_computes_the_newest_step_and_counts_the_skipped(clock):
+    sel = make_rt(clock)
+    offer(sel, 'smo', 0)
+    [d] = decisions(sel)
+    assert (d.step, d.skipped) == (0, 0)
+    offer(sel, 'smo', 1)
+    offer(sel, 'smo', 2)
+    offer(sel, 'smo', 3)
+    [d] = decisions(sel)
+    assert (d.step, d.skipped) == (3, 2) and d.estimate[0] == 3.0
+    assert sel.stale_steps == 2 and sel.next_step == 4
+    assert offer(sel, 'smo', 2) is not True          # stale: not held again
+
+
+def test_realtime_deadline_miss_of_the_feedback_falls_back_to_the_first_healthy_candidate(clock):
+    sel = make_rt(clock)
+    for k in range(3):
+        for name in ('smo', 'ekf', 'mlnn'):
+            offer(sel, name, k)
+        decisions(sel)
+    # the SMO dies after step 2; the others go on; the EKF, first in the order, misses too
+    for k in range(3, 7):
+        offer(sel, 'ekf', k)
+        offer(sel, 'mlnn', k)
+    assert decisions(sel) == []
+    assert sel.deadline_missed('ekf') is None        # not the feedback: only marked
+    event = sel.deadline_missed('smo')
+    assert isinstance(event, Event) and event.kind == 'fallback' and event.feedback == 'mlnn'
+    assert 'missed its deadline after its estimate for step 2' in event.detail
+    [d] = decisions(sel)
+    assert (d.step, d.skipped) == (6, 3)
+    assert sel.deadline_misses == {'ekf': 1, 'smo': 1}
+
+
+def test_realtime_deadline_miss_when_everybody_is_silent_changes_nothing(clock):
+    sel = make_rt(clock)
+    for k in range(3):
+        for name in ('smo', 'ekf'):
+            offer(sel, name, k)
+        decisions(sel)
+    # the plant (or this node) stalled: nobody is ahead of the feedback
+    assert sel.deadline_missed('smo') is None
+    offer(sel, 'ekf', 3)                             # one step ahead: not enough to blame it
+    assert sel.deadline_missed('smo') is None
+    offer(sel, 'smo', 3)                             # it speaks again: healthy
+    [d] = decisions(sel)
+    assert d.step == 3 and sel.feedback == 'smo' and 'smo' not in sel.missed
+
+
+def test_realtime_liveliness_lost_falls_back_now_or_to_the_first_that_delivers(clock):
+    sel = make_rt(clock, observers=('ekf', 'smo'))
+    offer(sel, 'smo', 0)
+    offer(sel, 'ekf', 0)
+    decisions(sel)
+    event = sel.liveliness('smo', False)             # the EKF publishes: taken at once
+    assert event.kind == 'fallback' and event.feedback == 'ekf' and 'lost liveliness' in event.detail
+    assert decisions(sel) == []                      # its step 1 is not in yet
+    offer(sel, 'ekf', 1)
+    [d] = decisions(sel)
+    assert d.step == 1
+    # nobody else publishing yet: the first candidate that delivers
+    sel1 = make_rt(clock, observers=('ekf', 'smo'))
+    offer(sel1, 'smo', 0)
+    decisions(sel1)
+    assert sel1.liveliness('smo', False) is None and sel1.feedback == 'smo'
+    offer(sel1, 'ekf', 1)
+    [event, d] = decisions(sel1)
+    assert event.feedback == 'ekf' and d.step == 1
+    # a candidate that lost liveliness is not taken
+    sel2 = make_rt(clock, observers=('ekf', 'smo', 'mlnn'))
+    for name in ('smo', 'ekf', 'mlnn'):
+        offer(sel2, name, 0)
+    decisions(sel2)
+    sel2.liveliness('ekf', False)
+    offer(sel2, 'ekf', 1)
+    offer(sel2, 'mlnn', 1)
+    event = sel2.liveliness('smo', False)
+    assert event.feedback == 'mlnn'
+
+
+def test_realtime_fallback_skips_a_candidate_with_a_bad_estimate(clock):
+    sel = make_rt(clock, observers=('ekf', 'smo', 'mlnn'))
+    for name in ('smo', 'ekf', 'mlnn'):
+        offer(sel, name, 0)
+    decisions(sel)
+    for k in (1, 2, 3):
+        offer(sel, 'ekf', k, value=math.nan if k == 3 else None)
+        offer(sel, 'mlnn', k)
+    event = sel.deadline_missed('smo')
+    assert event.feedback == 'ekf'                   # healthy, first of the order
+    again, d = decisions(sel)                        # its newest estimate is not finite
+    assert again.kind == 'fallback' and again.feedback == 'mlnn', again
+    assert 'ekf published a bad estimate for step 3' in again.detail
+    assert d.step == 3 and d.estimate[0] == 3.0
+
+
+def test_lockstep_ignores_nothing_of_the_above(clock):
+    """Lockstep computes every step in order: no skipping."""
+    sel = make(clock)
+    offer(sel, 'mlnn', 0)
+    offer(sel, 'mlnn', 2)
+    [d] = decisions(sel)
+    assert d.step == 0 and d.skipped == 0
+    assert decisions(sel) == []                       # waits for step 1
+
+
+def test_realtime_fallback_follows_the_order_not_the_freshest(clock):
+    """At the deadline the EKF, first of the order, had a hiccup of its own (a step behind
+    the SHLNN, not missing its deadline): it is still the one taken."""
+    sel = make_rt(clock, observers=('ekf', 'smo', 'shlnn'))
+    for name in ('smo', 'ekf', 'shlnn'):
+        offer(sel, name, 0)
+    decisions(sel)
+    offer(sel, 'ekf', 1)
+    for k in (1, 2, 3):
+        offer(sel, 'shlnn', k)
+    event = sel.deadline_missed('smo')
+    assert event.feedback == 'ekf', event
+    [d] = decisions(sel)
+    assert d.step == 1
+
+
+def smo_dies_after(clock, last: int, grace: int) -> FeedbackSelector:
+    """SMO feeding, the EKF beside it; the SMO delivers steps 0..last, the EKF 4 more."""
+    sel = FeedbackSelector('smo', ['smo', 'ekf'], ['ekf', 'smo'], TIMEOUT_S, stamp_of=stamp_of,
+                           clock=clock, realtime=True, deadline_grace_steps=grace)
+    for k in range(last + 1):
+        offer(sel, 'smo', k)
+        offer(sel, 'ekf', k)
+        decisions(sel)
+    for k in range(last + 1, last + 5):
+        offer(sel, 'ekf', k)
+    return sel
+
+
+def test_realtime_start_up_grace_for_deadlines_not_for_liveliness(clock):
+    """The first deadline_grace_steps are start-up: a missed deadline does not fall back
+    (the graph's first seconds jitter: measured gaps up to 8 steps), a lost lease does."""
+    sel = smo_dies_after(clock, 4, grace=10)
+    assert sel.deadline_missed('smo') is None and sel.feedback == 'smo'
+    assert sel.liveliness('smo', False).feedback == 'ekf'
+    # after the grace, as without it
+    assert smo_dies_after(clock, 11, grace=10).deadline_missed('smo').feedback == 'ekf'

@@ -54,4 +54,14 @@ def run(args) -> int:
     if run_section['mode'] == 'realtime':
         print(f"late commands (held): {result.end_info.get('late_commands', 'unknown')}",
               file=sys.stderr)
+        if score_path.exists():
+            plant, stale = score.get('plant', {}), score.get('stale', {})
+            if 'sim_lag_ms' in plant:
+                print(f"sim time behind wall: {plant['sim_lag_ms']:.1f} ms at the end, worst "
+                      f"{plant['max_sim_lag_ms']:.1f} ms; {plant['slipped_steps']} steps "
+                      f"slipped", file=sys.stderr)
+            if stale:
+                print('stale steps skipped: ' + ', '.join(
+                    f"{node} {row['stale_steps']}" for node, row in stale.items()),
+                    file=sys.stderr)
     return EXIT_OUTCOME.get(outcome, 4)

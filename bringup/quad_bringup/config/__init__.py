@@ -328,6 +328,16 @@ def validate(cfg: dict) -> None:
             validate_observer_name(name)
         except ValueError as exc:
             raise ConfigError(f'controller.fallback_order: {exc}') from None
+    realtime = run['realtime']
+    if not isinstance(realtime, dict):
+        raise ConfigError(f'run.realtime must be a mapping, got {realtime!r}')
+    for key in ('deadline_steps', 'lease_steps', 'max_catch_up_steps',
+                'command_hold_limit_steps', 'max_gap_steps', 'deadline_grace_steps'):
+        value = realtime.get(key)
+        lowest = 0 if key == 'deadline_grace_steps' else 1
+        if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
+            raise ConfigError(f'run.realtime.{key} must be an integer >= {lowest}, '
+                              f'got {value!r}')
     window = run['recorder_window_steps']
     if isinstance(window, bool) or not isinstance(window, int) or window < 1:
         raise ConfigError(f'run.recorder_window_steps must be an integer >= 1, got {window!r}')

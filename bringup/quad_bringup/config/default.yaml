@@ -22,6 +22,18 @@ run:
     timeout_s: 2.0              # wall time the plant waits for a node before dropping it (lockstep)
     startup_timeout_s: 30.0     # wall time allowed for discovery and matching before step 0
     recorder_window_steps: 100  # the plant runs at most this many steps ahead of the recorder
+    realtime:                   # realtime mode only (docs/protocol.md "Realtime"); in steps of 1/rate_hz
+      # QoS deadline and liveliness lease of the estimate topics (offered by each observer,
+      # requested by the controller): the feedback observer missing either is replaced at
+      # the next step boundary. Measured: docs/protocol.md "Realtime".
+      deadline_steps: 5
+      lease_steps: 40
+      deadline_grace_steps: 600 # the first 3 s (start-up jitter) a missed deadline does not fall back; liveliness does
+      max_catch_up_steps: 10    # plant: missed timer periods stepped back-to-back up to this many; beyond, sim time slips
+      # plant: no new command for this long (a silent controller) ends the flight, aborted;
+      # measured with the last command held: tilt 0.5 rad after 270-290 steps, diverged after 420-440
+      command_hold_limit_steps: 100
+      max_gap_steps: 20         # observer: steps skipped beyond this reset the core instead of one long step
     observers: [mlnn, shlnn, ekf, smo]   # observer nodes to start (+ the truth oracle if `truth_oracle`)
     observer_classes: {}        # name -> MODULE:CLASS for observers that are not built in
     truth_oracle: false         # also start the diagnostic `truth` observer

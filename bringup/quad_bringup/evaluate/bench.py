@@ -240,12 +240,36 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
                 session.spin_until(lambda: seen['fallback'] is not None and seen['fallback_event']
                                    and (mode == 'realtime' or seen['timeout'] is not None), 30.0)
             proc.wait(timeout=300)
+            steps = _fallback_steps(out, 'smo')
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
     return {'fallback_s': None if seen['fallback'] is None else seen['fallback'] - killed,
-            'timeout_s': None if seen['timeout'] is None else seen['timeout'] - killed}
+            'timeout_s': None if seen['timeout'] is None else seen['timeout'] - killed,
+            'fallback_steps': steps}
+
+
+def _fallback_steps(out: Path, victim: str) -> int | None:
+    """Steps of the plant's clock from the victim's last estimate in the bag to the
+    controller's fallback from it (its event names the clock as the controller heard it).
+    None without both."""
+    import re
+
+    from .score import FlightData, ScoreError
+    try:
+        score = json.loads((out / 'score.json').read_text())
+        data = FlightData(out / 'flight')
+        rate = float(json.loads((out / 'config.json').read_text())['run']['rate_hz'])
+    except (OSError, ValueError, KeyError, ScoreError):
+        return None
+    clock = next((re.search(r"the plant's clock at step (\d+)", e['detail'])
+                  for e in score['events'] if e['kind'] == 'fallback'
+                  and e['detail'].startswith(f'{victim} -> ')), None)
+    series = data.estimates.get(victim)
+    if clock is None or series is None or not len(series.stamps):
+        return None
+    return int(clock.group(1)) - int(round(int(series.stamps.max()) * rate / 1e9))
 
 
 def fault_rows(reps: int) -> list:
@@ -256,12 +280,24 @@ def fault_rows(reps: int) -> list:
     rows = []
     rate = cfg['run']['rate_hz']
     for mode in ('lockstep', 'realtime'):
-        runs = [fault_latency(mode) for _ in range(reps)]
+        # realtime: after the start-up grace of run.realtime.deadline_grace_steps (3 s), when
+        # a missed deadline falls back (before it, liveliness: its lease, 40 steps)
+        kill_at = 3.0 if mode == 'lockstep' else max(
+            3.0, cfg['run']['realtime']['deadline_grace_steps'] / rate + 3.0)
+        runs = [fault_latency(mode, kill_at) for _ in range(reps)]
         fallback = max(r['fallback_s'] for r in runs if r['fallback_s'] is not None)
         typical = sorted(r['fallback_s'] for r in runs if r['fallback_s'] is not None)
         where = f'median {typical[len(typical) // 2]:.2f} s'
         if mode == 'realtime':
-            where += f'; the plant held its last command meanwhile, about {fallback * rate:.0f} steps'
+            steps = sorted(r['fallback_steps'] for r in runs if r['fallback_steps'] is not None)
+            deadline = cfg['run']['realtime']['deadline_steps']
+            rows.append((f'fault, realtime: SIGKILL of the feedback observer to fallback, worst '
+                         f'of {reps} (steps of the plant\'s clock after its last estimate)',
+                         steps[-1] if steps else None,
+                         f'median {steps[len(steps) // 2] if steps else None}; the QoS deadline '
+                         f'run.realtime.deadline_steps = {deadline}; the plant holds its last '
+                         f'command meanwhile; wall {where}'))
+            continue
         rows.append((f'fault, {mode}: SIGKILL of the feedback observer to fallback, worst '
                      f'of {reps} (wall s)', fallback,
                      f'{fallback / fallback_cfg:.2f} x controller.fallback_timeout_s = '

@@ -189,7 +189,12 @@ def run_ring(observers, feedback: str | None = None, n_steps: int = 2000,
         wait_for(lambda: set(results) == set(plan), 'the last step', timeout_s)
         for p in procs.values():
             p.stdin.close()                 # the nodes report FINAL and exit
-        wait_for(lambda: ended == set(plan), 'the final counts', 30.0)
+        # the FINAL lines, not the exits: a process may take its time in rclpy's shutdown
+        # (seen once: 30 s were not enough); the block below stops it anyway
+        wait_for(lambda: set(finals) | ended == set(plan), 'the final counts', 60.0)
+        if set(finals) != set(plan):
+            raise RuntimeError(f'ring: {sorted(set(plan) - set(finals))} exited without '
+                               'their final counts')
     finally:
         for p in procs.values():
             try:

@@ -438,6 +438,7 @@ class FlightData:
         self._classes: dict = {}
         self.events: list[dict] = []
         self.plant_health: dict = {}        # the plant's last health report (str values)
+        self.health: dict[str, dict] = {}   # every node's last health report (str values)
         self.feedback: list[tuple[int, str]] = []
         self._accepted: set[str] = set()    # received topics the scorer reads
         self._undecodable: dict[str, int] = {}
@@ -466,6 +467,7 @@ class FlightData:
         self._series: dict[str, _Collector] = {}     # topic -> collector
         self.events = []
         self.plant_health = {}
+        self.health = {}
         self.feedback = []
         self._undecodable = {}
         self._first_error = None
@@ -628,8 +630,10 @@ class FlightData:
                 if event is not None:
                     self.events.append(event)
                 health = parse_health(status)
-                if health is not None and health['node'] == 'plant':
-                    self.plant_health = health['values']
+                if health is not None:
+                    self.health[health['node']] = health['values']
+                    if health['node'] == 'plant':
+                        self.plant_health = health['values']
         elif topic == T.FEEDBACK:
             self.feedback.append((log_time, msg.data))
         elif T.observer_from_topic(topic) is not None:
@@ -763,6 +767,9 @@ def score_flight(data: FlightData, window=None) -> dict:
               'steps': int(len(stamps)), 'feedback': feedback, 'mse': mse,
               'tracking_rmse': tracking, 'control': control, 'events': events,
               'outcome': outcome, 'plant': _plant_counts(data.plant_health)}
+    stale = _stale_counts(data, rate)
+    if stale:
+        result['stale'] = stale
     if window is not None:
         result['window'] = [float(window[0]), float(window[1])]
     if problems:
@@ -770,20 +777,52 @@ def score_flight(data: FlightData, window=None) -> dict:
     return result
 
 
+def _stale_counts(data, rate) -> dict:
+    """Realtime: the steps each acting node skipped as stale (docs/protocol.md "Realtime"),
+    as it last reported them (`stale_steps` at `step` in its health), beside the count read
+    from the bag over the same steps: the controller's steps without a command, an observer's
+    steps without an estimate from its first one on (its `nan` steps, not published, not
+    counted). {} in lockstep (no node reports stale steps)."""
+    out = {}
+    try:
+        rate = float(rate)
+    except (TypeError, ValueError):
+        return out
+    for node, values in sorted(data.health.items()):
+        try:
+            reported, at = int(values['stale_steps']), int(values['step'])
+        except (KeyError, ValueError):
+            continue
+        if node == 'controller':
+            series = Series.of(data.control)
+        elif node in data.estimates:
+            series = Series.of(data.estimates[node])
+        else:
+            continue
+        steps = np.unique(np.rint(series.stamps * rate / 1e9).astype(np.int64))
+        first = 0 if node == 'controller' or not len(steps) else int(steps[0])
+        held = int(np.count_nonzero((steps >= first) & (steps <= at)))
+        nan_steps = sum(1 for e in data.events if e['kind'] == 'nan'
+                        and e.get('node', node) == node and e['t'] <= at / rate + 1e-9)
+        out[node] = {'stale_steps': reported, 'at_step': at,
+                     'bag_stale_steps': max(0, at - first + 1 - held - nan_steps)}
+    return out
+
+
 def _plant_counts(values: dict) -> dict:
     """late_commands (realtime: commands held because they came late) and timeouts, as
     the plant last reported them, and in realtime max_late_ms (how long after it was due the
-    latest-arriving held command came); {} if the bag holds no plant health."""
+    latest-arriving held command came), sim_lag_ms and max_sim_lag_ms (how far sim time ran
+    behind wall time: at the end, at worst) and slipped_steps (steps the plant could not
+    catch up, quad_plant.pacer); {} if the bag holds no plant health."""
     out = {}
-    for key in ('late_commands', 'timeouts'):
+    for key, kind in (('late_commands', int), ('timeouts', int), ('max_late_ms', float),
+                      ('sim_lag_ms', float), ('max_sim_lag_ms', float),
+                      ('slipped_steps', int)):
         try:
-            out[key] = int(values[key])
+            out[key] = kind(values[key])
         except (KeyError, ValueError):
             pass
-    try:
-        out['max_late_ms'] = float(values['max_late_ms'])
-    except (KeyError, ValueError):
-        pass
     return out
 
 
@@ -853,9 +892,12 @@ def format_table(score: dict) -> str:
         lines.append('control total variation: ' + ', '.join(
             f"{k} {v['total_variation']:.3g}" for k, v in score['control'].items()))
     plant = score.get('plant') or {}
-    if plant.get('late_commands') or plant.get('timeouts'):
+    if plant.get('late_commands') or plant.get('timeouts') or plant.get('slipped_steps'):
+        lag = (f", sim time up to {plant['max_sim_lag_ms']:.1f} ms behind wall, "
+               f"{plant.get('slipped_steps', 0)} steps slipped"
+               if 'max_sim_lag_ms' in plant else '')
         lines.append(f"plant: {plant.get('late_commands', 0)} late commands held, "
-                     f"{plant.get('timeouts', 0)} timeouts")
+                     f"{plant.get('timeouts', 0)} timeouts{lag}")
     lines.append(f"events: {len(score['events'])}")
     for e in score['events'][:20]:
         lines.append(f"  t={e['t']:.3f} {e['kind']}: {e['detail']}")

@@ -68,13 +68,16 @@ class RecorderNode(QuadNode):
         self.last_message_wall = time.monotonic()
         self.latest_stamp = 0
         self.closed = False
+        self.pending_feedback: list[tuple[bytes, float]] = []   # /quad/feedback, held
+        self.feedback_changes: list[tuple[str, int]] = []       # (event detail, t_ns) heard
         self.create_timer(0.1, self.on_timer)
         self.start_handshake()
 
     def record(self, topic: str, type_name: str):
         if topic not in self.recorded:
             self.recorded.add(topic)
-            self.writer.add_topic(topic, type_name, offered_qos_yaml(qos_for(topic)))
+            self.writer.add_topic(topic, type_name,
+                                  offered_qos_yaml(qos_for(topic, self.realtime_qos)))
             self.subscription(topic, lambda data, t=topic: self.on_message(t, data), raw=True)
 
     def on_membership(self, change: dict):
@@ -93,11 +96,20 @@ class RecorderNode(QuadNode):
     def on_message(self, topic: str, data: bytes):
         now = self.last_message_wall = time.monotonic()
         if topic == T.FEEDBACK:
-            # std_msgs/String has no stamp: the controller names a new feedback observer
-            # just before it computes step k, after publishing control k-1, so the message
-            # is logged at t_k, the step it takes effect (k = 0 for the first).
-            stamp = C.stamp_ns(self.steps.step_of(T.CONTROL) + 1, self.rate_hz)
-        else:
+            if self.steps.step_of(T.CONTROL) >= 0:
+                # std_msgs/String has no stamp: a change is logged at t_k, the step it took
+                # effect, which the controller's switch or fallback event names; it is held
+                # until that event is heard (another topic: it may come first or later)
+                self.pending_feedback.append((data, now))
+                return self.match_feedback()
+            stamp = 0                             # the first announcement
+        elif topic == T.DIAGNOSTICS:
+            changes = _changes(data)
+            if changes:
+                self.feedback_changes = (self.feedback_changes + [
+                    (e['detail'], e['t_ns']) for e in changes])[-64:]
+                self.match_feedback()
+        if topic != T.FEEDBACK:
             try:
                 stamp = C.raw_stamp_ns(data)
             except C.MessageError as exc:
@@ -119,6 +131,23 @@ class RecorderNode(QuadNode):
                 self.get_logger().info(f'{topic} speaks again: progress waits for it')
             if advanced and (k > self.progress + PROGRESS_EVERY_STEPS - 1 or self.end_info):
                 self.update_progress()
+
+    def match_feedback(self, give_up_s: float | None = None):
+        """Log each held /quad/feedback at the step of the controller's event naming it (or,
+        held longer than `give_up_s`, at the step after the latest command recorded)."""
+        while self.pending_feedback:
+            data, since = self.pending_feedback[0]
+            name = _feedback_name(data)
+            match = next((i for i, (detail, _) in enumerate(self.feedback_changes)
+                          if f'-> {name} at step ' in detail), None)
+            if match is not None:
+                stamp = self.feedback_changes.pop(match)[1]
+            elif give_up_s is not None and time.monotonic() - since > give_up_s:
+                stamp = C.stamp_ns(self.steps.step_of(T.CONTROL) + 1, self.rate_hz)
+            else:
+                return
+            self.pending_feedback.pop(0)
+            self.writer.write(T.FEEDBACK, data, stamp, stamp)
 
     def check_silent(self):
         for topic, limit, k in self.steps.check_silent(time.monotonic()):
@@ -154,6 +183,7 @@ class RecorderNode(QuadNode):
         if self.closed:
             return
         self.check_silent()
+        self.match_feedback(give_up_s=self.timeout_s)
         self.update_progress()
         if self.end_info and time.monotonic() - self.last_message_wall > self.timeout_s:
             lagging = self.steps.lagging(self.end_info.get('last_step', -1))
@@ -167,12 +197,33 @@ class RecorderNode(QuadNode):
 
     def finish(self):
         if not self.closed:
+            self.match_feedback(give_up_s=-1.0)
             self.closed = True
             self.writer.close()
             self.finished = True
 
     def on_shutdown(self):
         self.finish()
+
+
+def _feedback_name(data: bytes) -> str:
+    from rclpy.serialization import deserialize_message
+    try:
+        return deserialize_message(data, String).data
+    except Exception:  # noqa: BLE001 - a malformed message matches no event
+        return ''
+
+
+def _changes(data: bytes) -> list[dict]:
+    """The controller's switch and fallback events in a serialized DiagnosticArray."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    try:
+        statuses = deserialize_message(data, DiagnosticArray).status
+    except Exception:  # noqa: BLE001 - bad input is the writer's business; recorded as is
+        return []
+    return [e for e in map(D.parse_event, statuses)
+            if e is not None and e['node'] == 'controller' and e['kind'] in ('switch', 'fallback')]
 
 
 def _arguments(parser):

@@ -10,8 +10,12 @@ controller:
   ros__parameters:
     feedback: mlnn              # observer whose estimate feeds the controller (`quad switch` changes it)
     # When the feedback observer publishes a non-finite estimate, or is this long (wall s)
-    # behind another observer, the controller falls back to the first of these that runs.
-    fallback_order: [mlnn, shlnn, ekf, smo]
+    # behind another observer (lockstep; realtime: it misses its QoS deadline or loses
+    # liveliness, run.realtime), the controller falls back to the first healthy one of these.
+    # The order is measured (docs/protocol.md "Fallback"): tracking with each observer
+    # feeding, 26 s in-process flights, seeds 1-3, case A: EKF 0.28 m, SMO 0.70, MLNN 1.85,
+    # SHLNN 2.00; MLNN feedback diverges in cases B and C. (Was mlnn, shlnn, ekf, smo.)
+    fallback_order: [ekf, smo, shlnn, mlnn]
     fallback_timeout_s: 1.0
     model: nominal              # nominal | case : vehicle parameters the control law uses
     # Table 3: channels x, y, z, phi, theta, psi (k = 1, 3, 5, 7, 9, 11)

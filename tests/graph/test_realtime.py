@@ -1,0 +1,275 @@
+"""Realtime that holds (docs/protocol.md "Realtime", "Fallback"), on real node processes over
+real DDS, every outcome read from the bag and score.json:
+
+- the default graph and configuration fly 30 s in realtime to the end, with the late and
+  stale counts reported, and each acting node's stale count equal to the bag's;
+- a dead or stopped feedback observer (SIGKILL, SIGSTOP of the SMO at 6 s; the EKF, then its
+  fallback candidate 2 s later) is replaced within 10 steps of its last estimate by the
+  estimate topics' QoS deadline, the flight completes and tracks as well as flights without
+  the fault;
+- a dead or stopped controller: the plant holds, then ends the flight (aborted) before the
+  vehicle leaves its envelope;
+- a bounded CPU hog beside a realtime flight: the flight completes, the controller's
+  parameter service answers within 1 s, the controller's lag stays bounded, the stale
+  counts match the bag.
+
+Realtime verdicts depend on the machine carrying the graph at 1x, which is what they test:
+the default graph's floor on this 2-core machine is 3.8x realtime (`quad bench`, results.md).
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graphutil import (HANG_WATCHDOG_S, graph_session, leftover_pids, read_bag_rosbags,
+                       signal_mid_flight, start_flight, switch_events, tilt_of)
+
+from quad_bringup.evaluate.score import score_bag
+from quad_msgs_py import topics as T
+
+pytestmark = pytest.mark.graph
+
+RATE = 200
+T_FAULT = 6.0
+AFTER_FAULT_S = 20.0
+FAULT_FLIGHT_S = T_FAULT + AFTER_FAULT_S
+FALLBACK_WITHIN_STEPS = 10          # the issue's bound: 50 ms at 200 Hz
+# Position tracking over the 20 s after the fault, against three flights without it: at most
+# the worst of them plus their spread (max - min), and never less than 25 % above the worst
+# (three samples understate the spread). Measured: docs/protocol.md "Fallback".
+SPREAD_FACTOR = 1.25
+SERVICE_ANSWER_S = 1.0              # the issue's bound for parameter requests under load
+LAG_BOUND_STEPS = 40                # docs/protocol.md "Realtime": 200 ms
+
+
+def stamp_step(m) -> int:
+    return int(round((m.header.stamp.sec * 1e9 + m.header.stamp.nanosec) * RATE / 1e9))
+
+
+def position_rms(score: dict) -> float:
+    tr = score['tracking_rmse']
+    return float(math.sqrt(tr['x'] ** 2 + tr['y'] ** 2 + tr['z'] ** 2))
+
+
+def after_fault_tracking(out: Path) -> float:
+    """Position tracking RMSE (m) over [T_FAULT, T_FAULT + 20 s]."""
+    return position_rms(score_bag(out, window=(T_FAULT, FAULT_FLIGHT_S)))
+
+
+def check_stale_counts(score: dict):
+    """Each acting node's own stale count equals the bag's over the same steps."""
+    stale = score.get('stale', {})
+    assert 'controller' in stale, score.keys()
+    for node, row in stale.items():
+        assert row['stale_steps'] == row['bag_stale_steps'], (node, row)
+    return {node: row['stale_steps'] for node, row in stale.items()}
+
+
+def check_realtime_plant(score: dict):
+    plant = score['plant']
+    for key in ('late_commands', 'max_late_ms', 'sim_lag_ms', 'max_sim_lag_ms', 'slipped_steps'):
+        assert key in plant, plant
+    return plant
+
+
+def fallbacks(score: dict) -> list[tuple[str, str, int]]:
+    return [s for s, e in zip(switch_events(score), [e for e in score['events']
+                                                   if e['kind'] in ('switch', 'fallback')])
+            if e['kind'] == 'fallback']
+
+
+def last_estimate_step(msgs, name: str) -> int:
+    return max(stamp_step(m) for _, m in msgs[T.estimate_topic(name)])
+
+
+def fallback_latency(score: dict, msgs, victim: str) -> int:
+    """Steps of the plant's clock from the victim's last estimate in the bag to the
+    controller's fallback from it (its event names the plant's clock as it heard it)."""
+    import re
+    [clock] = [int(re.search(r"the plant's clock at step (\d+)", e['detail']).group(1))
+               for e in score['events'] if e['kind'] == 'fallback'
+               and e['detail'].startswith(f'{victim} -> ')]
+    return clock - last_estimate_step(msgs, victim)
+
+
+@pytest.fixture(scope='module')
+def no_fault_tracking(tmp_path_factory):
+    """Three realtime flights of the default graph with SMO feedback and no fault."""
+    values = []
+    for i in range(3):
+        out = tmp_path_factory.mktemp('rt-nofault') / f'run{i}'
+        proc, graph = start_flight(out, '--realtime', '--duration', str(FAULT_FLIGHT_S),
+                                   '--feedback', 'smo', need_topics=False)
+        proc.communicate(timeout=HANG_WATCHDOG_S)
+        score = json.loads((out / 'score.json').read_text())
+        assert score['outcome'] == 'completed', score['events'][-5:]
+        assert not fallbacks(score), score['events']
+        values.append(after_fault_tracking(out))
+    print(f'\nrealtime, no fault: position tracking after {T_FAULT} s {values} m')
+    return values
+
+
+def tracking_bound(values: list[float]) -> float:
+    return max(max(values) + (max(values) - min(values)), SPREAD_FACTOR * max(values))
+
+
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP], ids=['SIGKILL', 'SIGSTOP'])
+def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, sig, no_fault_tracking):
+    out = tmp_path / 'run'
+    proc, err, graph, t_sig = signal_mid_flight(out, 'smo', T_FAULT, '--realtime', '--duration',
+                                                str(FAULT_FLIGHT_S), '--feedback', 'smo',
+                                                sig=sig, need_topics=False)
+    score = json.loads((out / 'score.json').read_text())
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    [(old, new, step)] = fallbacks(score)
+    last = last_estimate_step(msgs, 'smo')
+    assert old == 'smo' and new in ('ekf', 'shlnn', 'mlnn'), score['events']
+    latency = fallback_latency(score, msgs, 'smo')
+    assert 0 < step - last and 0 < latency <= FALLBACK_WITHIN_STEPS, (step, last, latency)
+    assert score['outcome'] == 'completed', score['events'][-5:]
+    tracking = after_fault_tracking(out)
+    bound = tracking_bound(no_fault_tracking)
+    print(f'\nrealtime {sig.name} of the feedback SMO at {t_sig} s: fallback to {new}, '
+          f'{latency} steps of the plant\'s clock after its last estimate; tracking '
+          f'{tracking:.3f} m (bound {bound:.3f})')
+    assert tracking <= bound, (tracking, no_fault_tracking)
+    check_stale_counts(score)
+    assert leftover_pids(out) == []
+
+
+def test_dead_feedback_and_then_its_fallback_falls_back_again(tmp_path):
+    """The EKF feeds; killed at 6 s, the controller falls back to the first of the fallback
+    order; that one is killed 2 s later: it falls back again."""
+    from quad_bringup.config import resolve
+    order = [n for n in resolve()['controller']['fallback_order'] if n != 'ekf']
+    out = tmp_path / 'run'
+    proc, graph = start_flight(out, '--realtime', '--duration', '14', '--feedback', 'ekf',
+                               need_topics=False)
+    try:
+        with graph_session(graph['domain_id']) as session:
+            assert session.signal_at(T_FAULT, graph['nodes']['ekf']['pid'], signal.SIGKILL)
+            assert session.signal_at(T_FAULT + 2.0, graph['nodes'][order[0]]['pid'],
+                                     signal.SIGKILL)
+        proc.communicate(timeout=HANG_WATCHDOG_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    score = json.loads((out / 'score.json').read_text())
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    found = fallbacks(score)
+    assert [(a, b) for a, b, _ in found] == [('ekf', order[0]), (order[0], order[1])], found
+    latencies = [fallback_latency(score, msgs, old) for old, _, _ in found]
+    print(f'\nrealtime fallback chain {found}: {latencies} steps of the plant\'s clock after '
+          'the last estimates')
+    assert all(0 < n <= FALLBACK_WITHIN_STEPS for n in latencies), latencies
+    assert score['outcome'] == 'completed', score['events'][-5:]
+    check_stale_counts(score)
+    assert leftover_pids(out) == []
+
+
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP], ids=['SIGKILL', 'SIGSTOP'])
+def test_dead_controller_the_plant_holds_then_stops_the_flight(tmp_path, sig):
+    """docs/protocol.md "Realtime": the plant holds the last command for
+    run.realtime.command_hold_limit_steps, then ends the flight `aborted`, before the held
+    command loses the vehicle (in lockstep the same fault diverges: test_faults.py)."""
+    from quad_bringup.config import resolve
+    limit = resolve()['run']['realtime']['command_hold_limit_steps']
+    out = tmp_path / 'run'
+    proc, err, graph, t_sig = signal_mid_flight(out, 'controller', 3.0, '--realtime',
+                                                '--duration', '12', '--observers', 'smo,ekf',
+                                                '--feedback', 'smo', sig=sig, need_topics=False)
+    score = json.loads((out / 'score.json').read_text())
+    assert score['outcome'] == 'aborted', score['events'][-5:]
+    assert proc.returncode == 4
+    assert any(e['kind'] == 'timeout' and 'no command from the controller' in e['detail']
+               for e in score['events']), score['events']
+    assert not any(e['kind'] == 'diverged' for e in score['events'])
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    last_cmd = max(stamp_step(m) for _, m in msgs[T.ROTOR_CMD])
+    last_truth = max(stamp_step(m) for _, m in msgs[T.TRUTH])
+    # held for the limit (a step or two more: the command in flight when it died), then ended
+    assert limit <= last_truth - last_cmd <= limit + 3, (last_cmd, last_truth)
+    # inside the envelope (1.2 rad) when it stopped: measured 0.79-0.82 rad with this SMO
+    # feedback (the held command of an agitated vehicle), 0.08 with EKF feedback
+    tilt = max(tilt_of(m) for _, m in msgs[T.TRUTH])
+    print(f'\nrealtime {sig.name} of the controller: held {last_truth - last_cmd} steps, '
+          f'then aborted; tilt at most {tilt:.3f} rad')
+    assert tilt < 1.2
+    assert leftover_pids(out) == []
+
+
+def test_default_realtime_flight_completes_with_late_and_stale_counts(tmp_path):
+    """`quad fly --realtime`, the default graph and configuration, 30 s."""
+    out = tmp_path / 'run'
+    proc, graph = start_flight(out, '--realtime', '--duration', '30', need_topics=False)
+    _, err = proc.communicate(timeout=HANG_WATCHDOG_S)
+    score = json.loads((out / 'score.json').read_text())
+    plant = check_realtime_plant(score)
+    stale = check_stale_counts(score)
+    overload = [e for e in score['events'] if e['kind'] == 'overload']
+    print(f'\nrealtime default 30 s: {score["outcome"]}, plant {plant}, stale {stale}, '
+          f'{len(overload)} overload warnings')
+    # Completes; a machine that cannot carry the graph says so (an overload warning with the
+    # measured lag) instead
+    assert score['outcome'] == 'completed' or overload, score['events'][-5:]
+    assert not fallbacks(score), score['events']
+    assert 'late commands' in err or proc.returncode == 0
+    assert leftover_pids(out) == []
+
+
+def cpu_hog(seconds: float):
+    """A process that busy-loops one core for `seconds`."""
+    import subprocess
+    return subprocess.Popen([sys.executable, '-c',
+                             f'import time\nend = time.monotonic() + {seconds}\n'
+                             'while time.monotonic() < end:\n    pass\n'])
+
+
+def test_cpu_hog_beside_a_realtime_flight(tmp_path):
+    """A test process busy-loops one core for 20 s beside a 30 s realtime flight of the
+    default graph: the flight completes, every parameter request to the controller is
+    answered within 1 s, its lag stays within the bound, the stale counts match the bag."""
+    out = tmp_path / 'run'
+    proc, graph = start_flight(out, '--realtime', '--duration', '30', need_topics=False)
+    answers = []
+    hog = None
+    try:
+        with graph_session(graph['domain_id']) as session:
+            session.parameter_client('controller')
+            session.wait_sim_time(3.0)
+            hog = cpu_hog(20.0)
+            for i in range(8):
+                session.wait_sim_time(4.0 + 2.0 * i)
+                asked = time.monotonic()
+                result = session.set_parameter('controller', 'feedback', 'mlnn')
+                answers.append(time.monotonic() - asked)
+                assert result.successful, result.reason
+        proc.communicate(timeout=HANG_WATCHDOG_S)
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    score = json.loads((out / 'score.json').read_text())
+    msgs, _ = read_bag_rosbags(out / 'flight')
+    from quad_msgs_py.diagnostics import parse_health
+    health = [h['values'] for _, m in msgs[T.DIAGNOSTICS] for h in map(parse_health, m.status)
+              if h and h['node'] == 'controller']
+    max_lag = max(int(h['max_lag_steps']) for h in health)
+    stale = check_stale_counts(score)
+    print(f'\nrealtime with a CPU hog: {score["outcome"]}, answers {np.round(answers, 3)} s, '
+          f'controller max lag {max_lag} steps, plant {score["plant"]}, stale {stale}')
+    assert score['outcome'] == 'completed', score['events'][-5:]
+    assert max(answers) <= SERVICE_ANSWER_S, answers
+    assert max_lag <= LAG_BOUND_STEPS, max_lag
+    assert leftover_pids(out) == []
