@@ -28,9 +28,9 @@ Realtime (`realtime=True`, docs/protocol.md "Realtime"): nothing waits, so
   observer is silent, e.g. the plant or this node stalled, nobody is to blame and nothing
   changes; the deadline fires again one period later. The first `deadline_grace_steps` are
   start-up (the graph's first seconds jitter more), when only liveliness falls back. The
-  feedback losing liveliness falls
-  back to the first healthy candidate. Either way decide() then computes the new feedback's
-  newest estimate when it is in; a non-finite one falls back again.
+  feedback losing liveliness falls back to the first healthy candidate. Either way decide()
+  then computes the new feedback's newest estimate when it is in; a non-finite one falls
+  back again.
 """
 from __future__ import annotations
 
@@ -259,8 +259,8 @@ class FeedbackSelector:
     def _fall_back(self, why: str, decode, ahead_of: int = -1) -> Event | None:
         """Switch to the first observer (fallback order first) that has the current step;
         None if nobody has it yet (the next estimate that arrives is checked again).
-        Realtime: the first healthy one (live, meeting its deadline) with a finite estimate
-        at or after the current step (and after step `ahead_of`), at its newest."""
+        Realtime: the first healthy one (heard, live, meeting its deadline), provided some
+        healthy one delivered a step after `ahead_of`; None if none did."""
         others = list(dict.fromkeys(n for n in self.order + self.observers
                                     if n != self.feedback and n in self.observers))
         if not self.realtime:

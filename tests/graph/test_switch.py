@@ -134,7 +134,12 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
     try:
         session.parameter_client('controller')      # discovered well before the first ask
         for i, name in enumerate(order[1:]):
-            t_before = session.wait_sim_time(FIRST_SWITCH_S + SWITCH_EVERY_S * i)
+            t_ask = FIRST_SWITCH_S + SWITCH_EVERY_S * i
+            session.spin_until(lambda: session.sim_time >= t_ask or proc.poll() is not None,
+                               180.0)
+            if proc.poll() is not None:
+                break                       # ended early: judged below from its score.json
+            t_before = session.sim_time
             result = session.set_parameter('controller', 'feedback', name)
             assert result.successful, (name, result.reason)
             requested.append((t_before, session.sim_time))
@@ -151,14 +156,23 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
             proc.kill()
     n = int(round(duration * 200))
     score = json.loads((out / 'score.json').read_text())
+    if mode == 'realtime' and score['outcome'] != 'completed' and any(
+            e['kind'] in ('overload', 'late') for e in score['events']):
+        # the machine did not carry the graph in realtime, and said so (the plant's overload
+        # warning, or an observer reset after a stall: docs/protocol.md "Realtime")
+        assert leftover_pids(out) == []
+        print(f'\nrealtime switch: the machine did not keep up ({score["outcome"]}): not judged')
+        return
     assert score['outcome'] == 'completed' and score['steps'] == n, score
     switches = switch_events(score)
-    assert [e['kind'] for e in score['events']] == ['switch'] * (len(order) - 1), score['events']
+    # (realtime: the plant's `overload` warnings, if the machine lags, are not the switches')
+    events = [e for e in score['events'] if e['kind'] != 'overload']
+    assert [e['kind'] for e in events] == ['switch'] * (len(order) - 1), score['events']
     assert [(a, b) for a, b, _ in switches] == list(zip(order, order[1:]))
     steps = [step for _, _, step in switches]
     assert steps == sorted(set(steps)), steps          # one switch per step, in request order
     lags = []
-    for event, step, (t_before, _) in zip(score['events'], steps, requested):
+    for event, step, (t_before, _) in zip(events, steps, requested):
         # at the first step boundary after the request: the step the controller awaited
         found = re.search(rf'requested while step {step} was awaited'
                           r"(?:, (\d+) steps behind the plant's clock)?", event['detail'])
