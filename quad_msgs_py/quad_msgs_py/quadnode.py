@@ -51,6 +51,7 @@ class QuadNode(Node):
         self._diag_pub = None
         self._ready_pub = None
         self._last_stamp_ns = 0
+        self._next_health_step: int | None = None
         self.event_counts: dict[str, int] = {}
 
     # -- construction helpers ----------------------------------------------------------
@@ -178,6 +179,17 @@ class QuadNode(Node):
             return True
         self.event('duplicate', f'second {what} stamped {stamp_ns} ns ignored', stamp_ns)
         return False
+
+    def health_due(self, k: int) -> bool:
+        """The 1 Hz health is due at step k: the first step at or after each whole second
+        of sim time (a realtime node that skips stale steps may skip the second itself)."""
+        rate = int(round(self.rate_hz))
+        if self._next_health_step is None:
+            self._next_health_step = -(-k // rate) * rate
+        if k < self._next_health_step:
+            return False
+        self._next_health_step = (k // rate + 1) * rate
+        return True
 
     def health(self, stamp_ns: int, values: dict):
         if self._diag_pub is not None:

@@ -60,7 +60,6 @@ class ObserverNode(QuadNode):
         #: realtime: the newest inputs, the gap and the stale steps (None in lockstep)
         self.latest = LatestInputs(self.host.hover) if self.realtime else None
         self.pending = None             # realtime, joining: the newest (stamp, y or x) before k0
-        self.next_health_step = None    # realtime: the step of the next health (>= it)
         self.pub_estimate = self.publisher(T.estimate_topic(name))
         # acting readers: depth 1 in realtime (the newest step); lockstep: qos_for, as before
         if self.host.uses_truth:
@@ -199,20 +198,14 @@ class ObserverNode(QuadNode):
             return
         self._last_stamp_ns = stamp
         self.pub_estimate.publish(W.encode_odometry(result.estimate, stamp))
-        rate = int(round(self.rate_hz))
         if not self.realtime:
-            if result.k % rate == 0:
+            if result.k % int(round(self.rate_hz)) == 0:
                 self.health(stamp, self.host.diagnostics(result.k))
-            return
-        # realtime: a whole second's step may have been skipped: the first step at or after it
-        if self.next_health_step is None:
-            self.next_health_step = -(-result.k // rate) * rate
-        if result.k >= self.next_health_step:
+        elif self.health_due(result.k):
             values = self.host.diagnostics(result.k)
             values['stale_steps'] = self.latest.stale_steps
             values['old_inputs'] = self.latest.old_inputs
             self.health(stamp, values)
-            self.next_health_step = (result.k // rate + 1) * rate
 
 
 def _arguments(parser):

@@ -44,7 +44,6 @@ class ControllerNode(QuadNode):
                                          realtime=self.realtime,
                                          deadline_grace_steps=config['run']['realtime'][
                                              'deadline_grace_steps'])
-        self.next_health_step = 0
         self.pub_control = self.publisher(T.CONTROL)
         self.pub_rotor_cmd = self.publisher(T.ROTOR_CMD)
         self.pub_reference = self.publisher(T.REFERENCE)
@@ -153,8 +152,7 @@ class ControllerNode(QuadNode):
             self.pub_reference.publish(W.encode_odometry(out.reference, stamp))
             if self.clock_step is not None:
                 self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))
-            if k >= self.next_health_step:   # once a second (realtime: skips included)
-                self.next_health_step = (k // int(round(self.rate_hz)) + 1) * int(round(self.rate_hz))
+            if self.health_due(k):
                 values = {'step': k, 'U1': float(out.U[0])}
                 if self.realtime:          # (lag: 0 until the first /clock is heard)
                     values.update(lag_steps=self.lag_steps(k), max_lag_steps=self.max_lag_steps,

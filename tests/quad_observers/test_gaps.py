@@ -276,6 +276,7 @@ def realtime_node(core, rate_hz=200.0):
         step_now = ObserverNode.step_now
         publish = ObserverNode.publish
         on_joined = ObserverNode.on_joined
+        health_due = QuadNode.health_due
 
         def event(self, kind, detail, stamp_ns=None):
             self.events.append((kind, detail, stamp_ns))
@@ -292,7 +293,7 @@ def realtime_node(core, rate_hz=200.0):
     node.host = ObserverHost(core, HOVER, 1.0 / rate_hz, KINDS, max_gap_steps=20)
     node.latest = LatestInputs(node.host.hover)
     node.pending = None
-    node.next_health_step = None
+    node._next_health_step = None
     node.next_step = None
     node.last_y = node.last_u = None
     node._last_stamp_ns = 0
