@@ -13,4 +13,14 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${QUAD_DISCOVERY_RANGE:-LOCALHOST}"
 # a busy reader lost is repaired in well under run.timeout_s (Fast DDS's own period is 3 s).
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_QUAD_WS/fastdds.xml}"
 export PYTHONDONTWRITEBYTECODE=1
+# The same floating-point numbers on every x86_64 machine with AVX2 (docs/testing.md "Numerics:
+# golden data"): OpenBLAS picks its kernels by CPU and numpy dispatches AVX-512 loops where the
+# CPU has them, and both round differently (an AVX-512 machine's EKF left the golden data by
+# 1.7e-11 in 1000 steps). Pinned to OpenBLAS's Haswell kernels and numpy without AVX-512;
+# a user's own setting of either variable wins.
+if [ "$(uname -m)" = x86_64 ] && grep -qw avx2 /proc/cpuinfo 2>/dev/null \
+    && grep -qw fma /proc/cpuinfo 2>/dev/null; then
+  export OPENBLAS_CORETYPE="${OPENBLAS_CORETYPE-Haswell}"
+  export NPY_DISABLE_CPU_FEATURES="${NPY_DISABLE_CPU_FEATURES-AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR X86_V4}"
+fi
 unset _QUAD_WS

@@ -28,9 +28,11 @@ Realtime (`realtime=True`, docs/protocol.md "Realtime"): nothing waits, so
   observer is silent, e.g. the plant or this node stalled, nobody is to blame and nothing
   changes; the deadline fires again one period later. The first `deadline_grace_steps` are
   start-up (the graph's first seconds jitter more), when only liveliness falls back. The
-  feedback losing liveliness falls back to the first healthy candidate. Either way decide()
-  then computes the new feedback's newest estimate when it is in; a non-finite one falls
-  back again.
+  feedback losing liveliness falls back to the first healthy candidate under the same blame
+  rule, checked again at each step until it is ahead or the lease is regained: a starved
+  process can lose its lease while its estimates are current (seen on a busy CI machine at
+  step 11). Either way decide() then computes the new feedback's newest estimate when it is
+  in; a non-finite one falls back again.
 """
 from __future__ import annotations
 
@@ -168,8 +170,9 @@ class FeedbackSelector:
         skipped = 0
         if self.realtime:
             if self.feedback_lost is not None:
-                # the feedback lost liveliness: the first healthy candidate that delivers
-                event = self._fall_back(self.feedback_lost, decode)
+                # the feedback lost liveliness: fall back once a healthy candidate is ahead
+                event = self._fall_back(self.feedback_lost, decode,
+                                        ahead_of=self.latest_step[self.feedback] + 1)
                 if event is not None:
                     return event
             newest = self._newest(self.feedback)
@@ -218,9 +221,9 @@ class FeedbackSelector:
         if name != self.feedback:
             return None
         why = f'{name} lost liveliness after its estimate for step {self.latest_step[name]}'
-        event = self._fall_back(why, decode)
+        event = self._fall_back(why, decode, ahead_of=self.latest_step[name] + 1)
         if event is None:
-            self.feedback_lost = why      # fall back to the first candidate that delivers
+            self.feedback_lost = why      # decide() checks again at each step
         return event
 
     def _newest(self, name: str) -> int | None:
@@ -253,6 +256,7 @@ class FeedbackSelector:
     def _change(self, name: str, kind: str, why: str) -> Event:
         old, self.feedback = self.feedback, name
         self.feedback_since = self.next_step
+        self.feedback_lost = None
         return Event(kind, f'{old} -> {name} at step {self.next_step}: {why}',
                      self.stamp_of(self.next_step), feedback=name)
 
@@ -277,5 +281,4 @@ class FeedbackSelector:
                    and name not in self.not_alive and self.latest_step.get(name, -1) >= 0]
         if not any(self.latest_step[name] > ahead_of for name in healthy):
             return None
-        self.feedback_lost = None
         return self._change(healthy[0], 'fallback', why)

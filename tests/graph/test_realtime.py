@@ -85,9 +85,14 @@ def check_realtime_plant(score: dict):
 
 
 def kept_up(score: dict) -> bool:
-    """The flight ran in realtime: no `overload` warning from the plant and no observer
-    reset after a gap longer than run.realtime.max_gap_steps (a stall of 100 ms or more)."""
-    return not any(e['kind'] in ('overload', 'late') for e in score['events'])
+    """The flight ran in realtime: no `overload` warning from the plant, no observer reset
+    after a gap longer than run.realtime.max_gap_steps (a stall of 100 ms or more), and at
+    most 10 % of the commands late (the overload warning's own threshold; the plant does not
+    judge the first second, where a busy machine left 180 of 193 commands late and the
+    vehicle, one step of delay more, diverged at 0.97 s)."""
+    late = score.get('plant', {}).get('late_commands', 0)
+    return (not any(e['kind'] in ('overload', 'late') for e in score['events'])
+            and late <= 0.1 * max(score['steps'], 1))
 
 
 def fallbacks(score: dict) -> list[tuple[str, str, int]]:

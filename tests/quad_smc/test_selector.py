@@ -331,35 +331,58 @@ def test_realtime_deadline_miss_when_everybody_is_silent_changes_nothing(clock):
     assert d.step == 3 and sel.feedback == 'smo' and 'smo' not in sel.missed
 
 
-def test_realtime_liveliness_lost_falls_back_now_or_to_the_first_that_delivers(clock):
+def test_realtime_liveliness_lost_falls_back_once_a_healthy_candidate_is_ahead(clock):
     sel = make_rt(clock, observers=('ekf', 'smo'))
     offer(sel, 'smo', 0)
-    offer(sel, 'ekf', 0)
+    for k in (0, 1, 2):
+        offer(sel, 'ekf', k)
     decisions(sel)
-    event = sel.liveliness('smo', False)             # the EKF publishes: taken at once
+    event = sel.liveliness('smo', False)             # the EKF is 2 steps ahead: taken at once
     assert event.kind == 'fallback' and event.feedback == 'ekf' and 'lost liveliness' in event.detail
-    assert decisions(sel) == []                      # its step 1 is not in yet
-    offer(sel, 'ekf', 1)
     [d] = decisions(sel)
-    assert d.step == 1
-    # nobody else publishing yet: the first candidate that delivers
+    assert (d.step, d.skipped) == (2, 1)
+    # nobody ahead yet: checked again at each step, taken once a candidate is 2 steps ahead
     sel1 = make_rt(clock, observers=('ekf', 'smo'))
     offer(sel1, 'smo', 0)
+    offer(sel1, 'ekf', 0)
     decisions(sel1)
     assert sel1.liveliness('smo', False) is None and sel1.feedback == 'smo'
     offer(sel1, 'ekf', 1)
+    assert decisions(sel1) == [] and sel1.feedback == 'smo'
+    offer(sel1, 'ekf', 2)
     [event, d] = decisions(sel1)
-    assert event.feedback == 'ekf' and d.step == 1
+    assert event.feedback == 'ekf' and d.step == 2
     # a candidate that lost liveliness is not taken
     sel2 = make_rt(clock, observers=('ekf', 'smo', 'mlnn'))
     for name in ('smo', 'ekf', 'mlnn'):
         offer(sel2, name, 0)
     decisions(sel2)
     sel2.liveliness('ekf', False)
-    offer(sel2, 'ekf', 1)
-    offer(sel2, 'mlnn', 1)
+    for k in (1, 2):
+        offer(sel2, 'ekf', k)
+        offer(sel2, 'mlnn', k)
     event = sel2.liveliness('smo', False)
     assert event.feedback == 'mlnn'
+
+
+def test_realtime_a_lease_lost_while_the_feedback_is_current_changes_nothing(clock):
+    """A starved process can lose its lease while its estimates are current (CI, a busy
+    2-core machine: the EKF lost it at step 11, in step with the others). No fallback; when
+    the lease is regained nothing is pending."""
+    sel = make_rt(clock, feedback='ekf', observers=('ekf', 'smo'))
+    for k in range(11):
+        offer(sel, 'ekf', k)
+        offer(sel, 'smo', k)
+        decisions(sel)
+    assert sel.liveliness('ekf', False) is None
+    offer(sel, 'smo', 11)
+    offer(sel, 'ekf', 11)                            # it goes on delivering
+    [d] = decisions(sel)
+    assert d.step == 11 and sel.feedback == 'ekf'
+    offer(sel, 'smo', 12)
+    offer(sel, 'smo', 13)
+    assert sel.liveliness('ekf', True) is None
+    assert decisions(sel) == [] and sel.feedback == 'ekf' and sel.feedback_lost is None
 
 
 def test_realtime_fallback_skips_a_candidate_with_a_bad_estimate(clock):
