@@ -65,6 +65,7 @@ from quad_plant.noise import hold_steps_for
 from quad_plant.params import VehicleParams, vehicle_params
 
 from .base import CommandedGyroSpeed, Observer, config_numbers
+from .search import SearchParam
 
 NOISE_SIZE = 6
 FILTER_SIZE = STATE_SIZE + NOISE_SIZE
@@ -174,6 +175,15 @@ def _rate(config: dict) -> float:
 
 
 class ExtendedKalmanFilter(Observer):
+    #: `quad tune ekf` (docs/tuning.md): 5 dimensions, the process noise on the accelerations
+    #: (x and y alike: the horizontal gusts; z: thrust lag and mass; phi and theta alike;
+    #: psi) and one for every position/angle row.
+    search_space = [SearchParam('process_noise_accel', 1e-4, 100.0, log=True, shape=6,
+                                groups={'xy': (0, 1), 'z': (2,), 'phi_theta': (3, 4),
+                                        'psi': (5,)}),
+                    SearchParam('process_noise_pos', 1e-12, 1e-2, log=True, shape=6,
+                                groups={'all': (0, 1, 2, 3, 4, 5)})]
+
     def __init__(self, config: dict, dt: float):
         super().__init__(config, dt)
         self.model = vehicle_params(config['vehicle'])

@@ -45,6 +45,7 @@ from quad_plant.params import random_stream, vehicle_params
 
 from .base import CommandedGyroSpeed, Observer, config_numbers
 from .nn import Layer, Network
+from .search import POSITION_ANGLE, SearchParam
 from .weights import load_network
 
 INPUT_SETS = {
@@ -119,6 +120,15 @@ class NeuralLuenbergerObserver(Observer):
 
     #: Name of the network entry in a weights file: '<kind>/<input_set>/<model_prior>'.
     kind = 'mlnn'
+
+    #: `quad tune mlnn` / `quad tune shlnn` (docs/tuning.md): 5 dimensions, the observer poles
+    #: F_M per group of channels (positions, angles), the learning-rate scale, the
+    #: e-modification K_M and the weight-drift safeguard.
+    search_space = [SearchParam('observer_poles', 0.5, 30.0, log=True, shape=6,
+                                groups=POSITION_ANGLE),
+                    SearchParam('rate_scale', 1e-5, 0.1, log=True),
+                    SearchParam('e_modification', 1e-4, 10.0, log=True),
+                    SearchParam('max_weight_drift', 0.05, 20.0, log=True)]
 
     def __init__(self, config: dict, dt: float, trained=None):
         """`trained` (offline training only): (Network, input_mean, input_scale) to use
@@ -199,6 +209,14 @@ class NeuralLuenbergerObserver(Observer):
     @good.setter
     def good(self, network: Network) -> None:
         self._good = _flatten(network)
+
+    @property
+    def last_network_output(self) -> np.ndarray:
+        """The network's part of g_hat in the last step (a copy; read only, for analysis:
+        quad_bringup.evaluate.learning): its output after the max_output clamp, to which
+        model_prior nominal adds f_nom(x_hat, u). Zeros before the first step and after a
+        non-finite step, whose estimate is propagated without the network."""
+        return np.clip(self._output, -self.max_output, self.max_output)
 
     # -- the observer interface --------------------------------------------------------------
     def _reset(self, y0, u0):

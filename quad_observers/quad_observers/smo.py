@@ -21,9 +21,18 @@ from quad_plant.dynamics import accelerations
 from quad_plant.params import vehicle_params
 
 from .base import CommandedGyroSpeed, Observer, config_numbers
+from .search import POSITION_ANGLE, SearchParam
 
 
 class SlidingModeObserver(Observer):
+    #: `quad tune smo` (docs/tuning.md): 8 dimensions, the linear gains and the sliding gains
+    #: per group of channels (positions x, y, z; angles phi, theta, psi); the boundary layer
+    #: stays as configured.
+    search_space = [SearchParam('l1', 0.1, 100.0, log=True, shape=6, groups=POSITION_ANGLE),
+                    SearchParam('l2', 0.1, 1000.0, log=True, shape=6, groups=POSITION_ANGLE),
+                    SearchParam('k1', 0.01, 10.0, log=True, shape=6, groups=POSITION_ANGLE),
+                    SearchParam('k2', 0.01, 50.0, log=True, shape=6, groups=POSITION_ANGLE)]
+
     def __init__(self, config: dict, dt: float):
         super().__init__(config, dt)
         self.model = vehicle_params(config['vehicle'])

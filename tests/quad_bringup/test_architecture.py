@@ -123,7 +123,7 @@ def test_cores_do_not_import_quad_bringup(package):
                                     'quad_smc.selector', 'quad_smc.controller',
                                     'quad_observers.host', 'quad_observers.nn_observer',
                                     'quad_observers.smo', 'quad_observers.ekf',
-                                    'quad_bringup.record.progress'])
+                                    'quad_observers.search', 'quad_bringup.record.progress'])
 def test_numerics_and_protocol_rules_are_ros_free(module):
     closure = {module} | reachable(module)
     ros = sorted(m for name in closure for m in imports_of(name)

@@ -95,11 +95,25 @@ def test_controller_boundary_layer_is_checked_at_configuration_time():
 def test_configuration_pins_the_weights_hash_and_refuses_training_seeds(tmp_path):
     cfg = resolve(sets=['run.observers=[mlnn,smo]', 'controller.feedback=mlnn'])
     assert cfg['mlnn']['weights_sha256'] == file_sha256(shipped_path())
-    with pytest.raises(ConfigError, match='reserved for training'):
+    with pytest.raises(ConfigError, match=r'reserved: training data \[1,000,000, 2,000,000\)'):
         resolve(seed=1_000_001)
     with pytest.raises(ConfigError, match='file not found'):
         resolve(sets=['run.observers=[mlnn]', 'controller.feedback=mlnn',
                       f'mlnn.weights={tmp_path / "nope.json"}'])
+
+
+@pytest.mark.parametrize('seed', [1_000_000, 1_999_999, 2_000_000, 2_999_999, 3_000_000, -1])
+def test_run_seeds_refuse_the_training_and_tuning_ranges(seed):
+    with pytest.raises(ConfigError, match=r'run.seed must be an integer in \[0, 1,000,000\)'):
+        resolve(seed=seed)
+    assert resolve(seed=999_999)['run']['seed'] == 999_999
+
+
+def test_training_seeds_stay_in_their_range():
+    with pytest.raises(ConfigError, match=r'training.seeds must be an integer in \[1,000,000'):
+        resolve(sets=['training.seeds=[1000001, 2000001]'])
+    with pytest.raises(ConfigError, match='training.small.validation_seeds'):
+        resolve(sets=['training.small.validation_seeds=[5]'])
 
 
 @pytest.mark.parametrize('sets, words', [

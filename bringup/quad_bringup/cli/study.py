@@ -6,12 +6,18 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..config import ConfigError
+
 
 def add_parser(sub) -> None:
     study = sub.add_parser('study', help='the observer study: cases x seeds x feedback, '
                                          'summary tables')
     study.add_argument('--out', default='study', help='output folder (default: study)')
-    study.add_argument('--seeds', default='1-5', help='e.g. 1-5 or 1,3,5')
+    study.add_argument('--seeds', help='e.g. 1-5 or 1,3,5 (default 1-5; with --tuned the '
+                                       'held-out seeds 101-120)')
+    study.add_argument('--tuned', nargs='+', metavar='FILE',
+                       help='quad tune overlays: each observer tuned against its default, '
+                            'open loop and feeding, paired statistics (docs/tuning.md)')
     study.add_argument('--duration', type=float, default=100.0, help='flight length (s)')
     study.add_argument('--workers', type=int, default=2,
                        help='local cluster size (127.0.0.1; default 2)')
@@ -25,11 +31,22 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from ..evaluate.study import markdown, run_study
     from ..evaluate.sweep import parse_seeds
-    seeds = parse_seeds(args.seeds)
     out = Path(args.out)
-    study = run_study(seeds, args.duration, out, args.workers, scheduler=args.scheduler,
-                      bag=args.bag, show_progress=not args.quiet)
-    print(markdown(study['summary']))
+    if args.tuned:
+        from ..evaluate import tuned_study
+        if args.bag:
+            raise ConfigError('--tuned flights are scored without bags (--bag is for the '
+                              'standard study)')
+        seeds = parse_seeds(args.seeds or tuned_study.TUNED_SEEDS)
+        study = tuned_study.run_tuned_study(args.tuned, seeds, args.duration, out, args.workers,
+                                            scheduler=args.scheduler,
+                                            show_progress=not args.quiet)
+        print(tuned_study.markdown(study))
+    else:
+        seeds = parse_seeds(args.seeds or '1-5')
+        study = run_study(seeds, args.duration, out, args.workers, scheduler=args.scheduler,
+                          bag=args.bag, show_progress=not args.quiet)
+        print(markdown(study['summary']))
     print(f"quad study: {len(study['flights'])} flights, {len(study['failures'])} failed "
           f'-> {out}', file=sys.stderr)
     for failure in study['failures']:

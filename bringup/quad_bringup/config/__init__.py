@@ -135,6 +135,25 @@ def _overlay(base: dict, overlay: dict, where: str, strict: bool) -> None:
             base[key] = copy.deepcopy(value)
 
 
+def _overlay_file(resolved: dict, overlay: dict) -> None:
+    """A configuration file on the resolved configuration: its `run` first, then the other
+    sections, strictly, except the section of a user observer it names in
+    run.observer_classes (new keys: the class checks its own section)."""
+    if 'run' in overlay:
+        _overlay(resolved, {'run': overlay['run']}, '', strict=True)
+    classes = resolved['run']['observer_classes']
+    for section, params in overlay.items():
+        if section == 'run':
+            continue
+        if section in classes and section not in resolved:
+            resolved[section] = {}
+        strict = section not in classes
+        if section in resolved and isinstance(resolved[section], dict) and isinstance(params, dict):
+            _overlay(resolved[section], params, section, strict=strict)
+        else:
+            _overlay(resolved, {section: params}, '', strict=True)
+
+
 def _overlay_cases(cases: dict, overlay: dict, where: str) -> None:
     """A case table may gain new cases, each complete; known cases keep their key set."""
     fields = set(next(iter(cases.values())))
@@ -199,7 +218,7 @@ def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
         else:
             resolved[section] = copy.deepcopy(params)
     if config and config != 'default':
-        _overlay(resolved, load_parameter_file(_locate(config)), '', strict=True)
+        _overlay_file(resolved, load_parameter_file(_locate(config)))
     for assignment in sets:
         parts, value = parse_set(assignment)
         _overlay(resolved, _nest(parts, value), '', strict=parts[0] in resolved)
@@ -243,8 +262,27 @@ def check_observer(cfg: dict, name: str, class_spec: str) -> None:
         raise ConfigError(f'observer {name!r}: {detail}') from None
 
 
-#: Seeds from here up are reserved for `quad train` data flights (never a run's seed).
-TRAINING_SEED_BASE = 1_000_000
+#: The seed ranges (docs/configuration.md "Seeds"): a run's seed (every `quad fly`, `sweep`,
+#: `study`, `replay`) is below 1,000,000; `quad train`'s data flights and `quad tune`'s trial
+#: flights have their own reserved ranges, refused as run seeds, so every evaluation is out of
+#: the sample that trained or tuned what it evaluates.
+RUN_SEEDS = range(0, 1_000_000)
+TRAINING_SEEDS = range(1_000_000, 2_000_000)
+TUNING_SEEDS = range(2_000_000, 3_000_000)
+TRAINING_SEED_BASE = TRAINING_SEEDS.start
+
+
+def _seed_text(seeds: range) -> str:
+    return f'[{seeds.start:,}, {seeds.stop:,})'
+
+
+def check_seed(seed, seeds: range, what: str) -> int:
+    """seed as an int if it is a whole number in `seeds`; ConfigError naming the ranges."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed not in seeds:
+        raise ConfigError(f'{what} must be an integer in {_seed_text(seeds)}, got {seed!r} '
+                          f'(run seeds {_seed_text(RUN_SEEDS)}; reserved: training data '
+                          f'{_seed_text(TRAINING_SEEDS)}, tuning {_seed_text(TUNING_SEEDS)})')
+    return seed
 
 
 def record_weights(cfg: dict, names=None) -> None:
@@ -296,11 +334,12 @@ def validate(cfg: dict) -> None:
             vehicle_params(cfg['vehicle'], case)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    seed = run['seed']
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < TRAINING_SEED_BASE:
-        raise ConfigError(f'run.seed must be an integer in [0, {TRAINING_SEED_BASE}) (seeds '
-                          f'from {TRAINING_SEED_BASE} on are reserved for training data), '
-                          f'got {seed!r}')
+    check_seed(run['seed'], RUN_SEEDS, 'run.seed')
+    training = cfg.get('training', {})
+    for where, recipe in (('training', training), ('training.small', training.get('small', {}))):
+        for key in ('seeds', 'validation_seeds'):
+            for seed in recipe.get(key, []):
+                check_seed(seed, TRAINING_SEEDS, f'{where}.{key}')
     if not run['timeout_s'] > 0:
         raise ConfigError('run.timeout_s must be positive')
     observers = run['observers']

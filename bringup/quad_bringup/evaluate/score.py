@@ -16,6 +16,9 @@ from its message counts: memory grows with the flight's steps (~0.8 KB a step fo
 observers), not with the bag's bytes.
 MSE = mean over samples of (x_true - x_hat)^2 per state (the paper's MATLAB mean()), over
 the samples where both exist (an observer's active window); angle errors are wrapped.
+Beyond Table 4 (issue 14, additive sections of schema 1): ``mse_rates``, the same MSE of the
+six rate estimates (x_dot .. psi_dot, world velocity and Euler rates, not wrapped), and
+``convergence``, each observer's time to converge after its reset (`convergence_row`).
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
 from quad_msgs_py.diagnostics import parse_event, parse_health
 from quad_plant.angles import wrap_angle_error
-from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES
+from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES, RATE_INDICES
 
 from ..record.bag import BagError, open_bag
 
@@ -39,6 +42,11 @@ SCHEMA_VERSION = 1
 TRACKING_WINDOW_START_S = 10.0
 ANGLE_NAMES = {'phi', 'theta', 'psi'}
 CONTROL_NAMES = ('U1', 'U2', 'U3', 'U4')
+#: The rate estimates of `mse_rates`, paper order (indices RATE_INDICES of the state).
+RATE_NAMES = ('x_dot', 'y_dot', 'z_dot', 'phi_dot', 'theta_dot', 'psi_dot')
+#: The trailing window of the rolling RMS of `convergence_row`.
+CONVERGENCE_WINDOW_S = 1.0
+NEVER = 'never'
 
 
 class ScoreError(Exception):
@@ -654,9 +662,8 @@ def _common(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return stamps, ia, ib
 
 
-def mse_row(truth, values, indices, window=None) -> dict | None:
-    """MSE per measured state of `values` (stamp -> vector: a Series or any mapping)
-    against truth."""
+def _scored_samples(truth, values, window):
+    """(stamps, truth rows, value rows) of the stamps both have within `window`, or None."""
     truth, values = Series.of(truth), Series.of(values)
     stamps, it, iv = _common(truth, values)
     if len(stamps):
@@ -664,16 +671,129 @@ def mse_row(truth, values, indices, window=None) -> dict | None:
         stamps, it, iv = stamps[mask], it[mask], iv[mask]
     if not len(stamps):
         return None
-    x_true = truth.array[it][:, list(MEASURED_INDICES)]
-    est = values.array[iv]
-    est = est[:, list(indices)] if est.shape[1] == 12 else est
+    return stamps, truth.array[it], values.array[iv]
+
+
+def _mse_of(x_true, est, names, stamps) -> dict:
+    """{name: MSE of column j} (angle errors wrapped) plus the samples' n and window."""
     row = {}
-    for j, name in enumerate(MEASURED_NAMES):
+    for j, name in enumerate(names):
         err = x_true[:, j] - est[:, j]
         if name in ANGLE_NAMES:
             err = wrap_angle_error(err)
         row[name] = float(np.mean(err ** 2))
     row.update(n=int(len(stamps)), t_start=float(stamps[0] / 1e9), t_end=float(stamps[-1] / 1e9))
+    return row
+
+
+def mse_row(truth, values, indices, window=None) -> dict | None:
+    """MSE per measured state of `values` (stamp -> vector: a Series or any mapping)
+    against truth."""
+    samples = _scored_samples(truth, values, window)
+    if samples is None:
+        return None
+    stamps, x_true, est = samples
+    est = est[:, list(indices)] if est.shape[1] == 12 else est
+    return _mse_of(x_true[:, list(MEASURED_INDICES)], est, MEASURED_NAMES, stamps)
+
+
+def mse_rates_row(truth, values, window=None) -> dict | None:
+    """MSE per rate state (x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot: indices
+    RATE_INDICES of the paper-order state) of `values` (12-wide estimates) against truth,
+    over the samples mse_row scores (the stamps both have, within `window`); rates are not
+    wrapped. None without such samples or for values that are not 12-wide."""
+    array = Series.of(values).array
+    if array.ndim != 2 or array.shape[1] != 12:
+        return None
+    samples = _scored_samples(truth, values, window)
+    if samples is None:
+        return None
+    stamps, x_true, est = samples
+    return _mse_of(x_true[:, list(RATE_INDICES)], est[:, list(RATE_INDICES)], RATE_NAMES, stamps)
+
+
+def noise_threshold(run) -> tuple[list | None, str | None]:
+    """(sigma per measured channel, None) from the run's stored configuration:
+    sqrt(plant.noise.variance[j]) for x, y, z, phi, theta, psi; or (None, why not) when the
+    configuration has no readable variance, the noise is disabled or a variance is not > 0
+    (then no rolling RMS can fall below it: `convergence` has no threshold)."""
+    noise = _dig(run or {}, 'config', 'plant', 'noise')
+    variance = noise.get('variance') if isinstance(noise, dict) else None
+    if not (isinstance(variance, (list, tuple)) and len(variance) == 6
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) for v in variance)):
+        return None, ('no plant.noise.variance (6 numbers) in the run\'s configuration: no '
+                      'threshold')
+    if noise.get('enabled') is False:
+        return None, 'measurement noise disabled (plant.noise.enabled false): no threshold'
+    if any(v <= 0 for v in variance):
+        return None, 'a measurement-noise variance is not > 0: no threshold'
+    return [math.sqrt(float(v)) for v in variance], None
+
+
+def convergence_row(truth, values, sigma, window_s: float = CONVERGENCE_WINDOW_S,
+                    reason: str | None = None) -> dict | None:
+    """An observer's time to converge after its reset (its first estimate), or 'never'.
+
+    Over the stamps truth and `values` both have (the whole flight, not a score window):
+    per measured channel j (x, y, z, phi, theta, psi; angle errors wrapped as in mse_row),
+    the rolling RMS at a stamp t is sqrt(mean of err_j^2 over the samples in (t - window_s,
+    t]); it counts only from t >= t0 + window_s (t0: the first estimate, so a full window of
+    estimates lies behind it). The observer has converged at the first such t from which
+    every channel's rolling RMS stays < sigma[j] up to its last estimate. ``t_s`` = t - t0,
+    ``t_abs_s`` = t, both 'never' if the last counted window fails or none counts (fewer than
+    window_s of estimates); ``final_rms``: the last window's RMS per channel (None if none
+    counts). sigma None (no threshold, `reason` says why): t_s and t_abs_s None. Later
+    resets (a realtime `late` reset, a restart under the same name) are not separated: the
+    clock starts at the first estimate. None if truth and values share no stamp."""
+    truth, values = Series.of(truth), Series.of(values)
+    stamps, it, iv = _common(truth, values)
+    if not len(stamps):
+        return None
+    est = values.array[iv]
+    est = est[:, list(MEASURED_INDICES)] if est.shape[1] == 12 else est
+    err = truth.array[it][:, list(MEASURED_INDICES)] - est
+    for j, name in enumerate(MEASURED_NAMES):
+        if name in ANGLE_NAMES:
+            err[:, j] = wrap_angle_error(err[:, j])
+    e2 = err ** 2
+    n = len(stamps)
+    width = int(round(window_s * 1e9))
+    t0 = int(stamps[0])
+    lo = np.searchsorted(stamps, stamps - width, side='right')     # window: stamps[lo..i]
+    count = np.arange(1, n + 1) - lo
+    first = int(np.searchsorted(stamps, t0 + width, side='left'))  # first counted window
+    row = {'t_s': NEVER, 't_abs_s': NEVER, 'reset_t_s': t0 / 1e9,
+           't_end': float(stamps[-1] / 1e9), 'n': int(n), 'window_s': float(window_s),
+           'threshold': None if sigma is None else [float(s) for s in sigma],
+           'final_rms': None}
+    if first < n:
+        last = e2[lo[-1]:]
+        row['final_rms'] = [float(v) for v in np.sqrt(np.mean(last, axis=0))]
+    if sigma is None:
+        row.update(t_s=None, t_abs_s=None, reason=reason or 'no threshold')
+        return row
+    if first >= n:
+        return row
+    sig = np.asarray(sigma, dtype=float)
+    # Cumulative sums of the squared errors, each capped at twice the largest window's
+    # count times sigma^2: a capped sample alone puts its window above the threshold (as it
+    # was), and the sums stay small enough that their differences keep their precision
+    # after a diverging stretch; a non-finite error counts as capped.
+    cap = 2.0 * float(count.max()) * sig ** 2
+    e2c = np.where(np.isfinite(e2), np.minimum(e2, cap), cap)
+    sums = np.concatenate([np.zeros((1, e2c.shape[1])), np.cumsum(e2c, axis=0)])
+    mean_sq = (sums[1:] - sums[lo]) / count[:, None]
+    rms = np.sqrt(np.maximum(mean_sq, 0.0))
+    ok = (rms < sig).all(axis=1)[first:]
+    bad = np.flatnonzero(~ok)
+    if not len(bad):
+        at = first
+    elif bad[-1] == len(ok) - 1:
+        return row
+    else:
+        at = first + int(bad[-1]) + 1
+    row.update(t_s=(int(stamps[at]) - t0) / 1e9, t_abs_s=float(stamps[at] / 1e9))
     return row
 
 
@@ -703,6 +823,19 @@ def score_flight(data: FlightData, window=None) -> dict:
     meas = mse_row(data.truth, data.measurement, range(6), window)
     if meas is not None:
         mse['measurement'] = meas
+    # Issue 14: the rate estimates' MSE (as mse's, same window) and the time to converge
+    # after the reset (the whole flight), for the same observers (not the measurement).
+    mse_rates, convergence = {}, {}
+    sigma, no_threshold = noise_threshold(run)
+    for name in sorted(data.estimates):
+        if name == T.ORACLE_NAME:
+            continue
+        row = mse_rates_row(data.truth, data.estimates[name], window)
+        if row is not None:
+            mse_rates[name] = row
+        row = convergence_row(data.truth, data.estimates[name], sigma, reason=no_threshold)
+        if row is not None:
+            convergence[name] = row
 
     # Steps: the truth's; without truth, the longest per-step series the bag holds.
     truth, reference = Series.of(data.truth), Series.of(data.reference)
@@ -766,7 +899,8 @@ def score_flight(data: FlightData, window=None) -> dict:
     result = {'schema': SCHEMA_VERSION, 'case': case, 'seed': seed, 'duration_s': duration,
               'steps': int(len(stamps)), 'feedback': feedback, 'mse': mse,
               'tracking_rmse': tracking, 'control': control, 'events': events,
-              'outcome': outcome, 'plant': _plant_counts(data.plant_health)}
+              'outcome': outcome, 'plant': _plant_counts(data.plant_health),
+              'mse_rates': mse_rates, 'convergence': convergence}
     stale = _stale_counts(data, rate)
     if stale:
         result['stale'] = stale
@@ -930,7 +1064,7 @@ def _unscored(run: dict, reason: str) -> dict:
             'duration_s': _dig(run, 'config', 'run', 'duration_s'), 'steps': 0,
             'feedback': _dig(run, 'config', 'controller', 'feedback'), 'mse': {},
             'tracking_rmse': {}, 'control': {}, 'events': [], 'outcome': 'aborted',
-            'problems': [reason]}
+            'mse_rates': {}, 'convergence': {}, 'problems': [reason]}
 
 
 def score_received(data: FlightData) -> dict:

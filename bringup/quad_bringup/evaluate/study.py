@@ -22,11 +22,12 @@ and study.md (the tables docs/results.md quotes):
 """
 from __future__ import annotations
 
+import copy
 import json
 import re
 from pathlib import Path
 
-from ..config import resolve
+from ..config import check_observers, resolve, validate
 from .summary import STATES, summarise
 from .sweep import run_sweep
 
@@ -60,13 +61,28 @@ ABLATIONS = {
 
 
 def flight_config(job: dict) -> dict:
-    """The resolved configuration of one of the study's flights (see `jobs`)."""
+    """The resolved configuration of one of the study's flights (see `jobs`): job['sets'] on
+    the defaults, then each of job['instances'] ({name: (MODULE:CLASS, base section, changed
+    keys)}) added as an observer of its own, a copy of the base section with the changes;
+    job['observers'] and job['feedback'], if given, are then the flight's observers and
+    feedback (an instance may feed), checked like any configuration."""
     cfg = resolve(None, job['sets'], case=job['case'], seed=job['seed'],
                   duration_s=job['duration_s'])
+    instances = dict(job.get('instances') or {})
     if job.get('white_ekf'):
-        cfg[WHITE_EKF] = dict(cfg['ekf'], noise_model='white')
-        cfg['run']['observers'].append(WHITE_EKF)
-        cfg['run']['observer_classes'][WHITE_EKF] = 'quad_observers.ekf:ExtendedKalmanFilter'
+        instances[WHITE_EKF] = ('quad_observers.ekf:ExtendedKalmanFilter', 'ekf',
+                                {'noise_model': 'white'})
+    for name, (class_spec, base, changes) in instances.items():
+        cfg[name] = dict(copy.deepcopy(cfg[base]), **copy.deepcopy(changes))
+        cfg['run']['observers'].append(name)
+        cfg['run']['observer_classes'][name] = class_spec
+    if job.get('observers'):
+        cfg['run']['observers'] = list(job['observers'])
+    if job.get('feedback'):
+        cfg['controller']['feedback'] = job['feedback']
+    if instances or job.get('observers') or job.get('feedback'):
+        validate(cfg)
+        check_observers(cfg)
     return cfg
 
 

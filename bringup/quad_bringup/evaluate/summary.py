@@ -18,6 +18,10 @@ result: dropping the flights that diverged would drop them because of what the f
 observer did, and a cell's n and seeds would then differ from row to row. So the seeds
 flown are the seeds averaged, and the outcome counts say how many of them are cut short.
 This one rule serves `quad score` over many bags, `quad sweep` and `quad study`.
+
+Additive (issue 14): ``mse_rates[case][observer]``, the rate estimates' MSE (x_dot ..
+psi_dot) over seeds as ``mse``'s, and ``convergence[case][observer]``: how many flights
+converged, never did, or had no threshold, and the stats of t_s over those that converged.
 """
 from __future__ import annotations
 
@@ -26,6 +30,8 @@ from pathlib import Path
 
 SUMMARY_SCHEMA_VERSION = 1
 STATES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
+RATE_STATES = ('x_dot', 'y_dot', 'z_dot', 'phi_dot', 'theta_dot', 'psi_dot')
+NEVER = 'never'
 ANGLE_STATES = frozenset({'phi', 'theta', 'psi'})
 TRACKING_KEYS = ('x', 'y', 'z', 'psi')
 CONTROL_NAMES = ('U1', 'U2', 'U3', 'U4')
@@ -82,15 +88,20 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
     RMSE sqrt(x^2 + y^2 + z^2)} or None, control_total_variation: {seeds,
     U1..U4: stats} or None}, ``outcomes[case]``, ``duplicate_seeds`` (a (case, seed)
     scored more than once), ``warnings`` ({bag, case, seed, problem}), ``unscored``
-    ({bag, reason, scored: False}); ``mixed_windows`` when the bags used different windows.
-    Every bag counts whatever its outcome (the outcomes are counted beside; the module
-    docstring says why)."""
+    ({bag, reason, scored: False}); ``mixed_windows`` when the bags used different windows;
+    additive: ``mse_rates[case][observer]`` = {seeds, n, x_dot..psi_dot: stats, samples:
+    stats} (as mse's, from each score's ``mse_rates``), ``convergence[case][observer]`` =
+    {seeds, n, converged, never, no_threshold (counts of flights), converged_seeds, t_s:
+    stats of t_s over the flights that converged or None}. Every bag counts whatever its
+    outcome (the outcomes are counted beside; the module docstring says why)."""
     mse_values: dict[str, dict[str, dict]] = {}       # case -> observer -> {seeds, rows}
     flight_values: dict[str, dict[str, dict]] = {}    # case -> feedback -> {...}
     observers: list[str] = []
     warnings: list[dict] = []
     windows = set()
     seen: dict[tuple, int] = {}
+    rate_values: dict[str, dict[str, dict]] = {}      # case -> observer -> {seeds, rows}
+    convergence_values: dict[str, dict[str, list]] = {}   # case -> observer -> [(seed, row)]
     for score in scores:
         case = _case_key(score.get('case'))
         seed = _seed(score)
@@ -104,6 +115,16 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
             group = mse_values.setdefault(case, {}).setdefault(name, {'seeds': [], 'rows': []})
             group['seeds'].append(seed)
             group['rows'].append(row)
+        for name, row in (score.get('mse_rates') or {}).items():
+            if isinstance(row, dict) and all(_number(row.get(s)) for s in RATE_STATES):
+                group = rate_values.setdefault(case, {}).setdefault(
+                    name, {'seeds': [], 'rows': []})
+                group['seeds'].append(seed)
+                group['rows'].append(row)
+        for name, row in (score.get('convergence') or {}).items():
+            if isinstance(row, dict) and 't_s' in row:
+                convergence_values.setdefault(case, {}).setdefault(name, []).append(
+                    (seed, row['t_s']))
         feedback = score.get('feedback')
         feedback = feedback if isinstance(feedback, str) else UNKNOWN
         flight = flight_values.setdefault(case, {}).setdefault(
@@ -138,6 +159,29 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
                 entry[state] = stats([row[state] for row in group['rows']])
             entry['samples'] = stats([row.get('n', 0) for row in group['rows']])
             mse.setdefault(case, {})[name] = entry
+
+    mse_rates: dict[str, dict[str, dict]] = {}
+    for case in _sorted_cases(rate_values):
+        for name in sorted(rate_values[case]):
+            group = rate_values[case][name]
+            entry = {'seeds': _sorted_seeds(group['seeds']), 'n': len(group['rows'])}
+            for state in RATE_STATES:
+                entry[state] = stats([row[state] for row in group['rows']])
+            entry['samples'] = stats([row.get('n', 0) for row in group['rows']])
+            mse_rates.setdefault(case, {})[name] = entry
+
+    convergence: dict[str, dict[str, dict]] = {}
+    for case in _sorted_cases(convergence_values):
+        for name in sorted(convergence_values[case]):
+            pairs = convergence_values[case][name]
+            times = [(seed, t) for seed, t in pairs if _number(t)]
+            convergence.setdefault(case, {})[name] = {
+                'seeds': _sorted_seeds([seed for seed, _ in pairs]), 'n': len(pairs),
+                'converged': len(times),
+                'never': sum(1 for _, t in pairs if t == NEVER),
+                'no_threshold': sum(1 for _, t in pairs if t is None),
+                'converged_seeds': _sorted_seeds([seed for seed, _ in times]),
+                't_s': stats([t for _, t in times]) if times else None}
 
     flights: dict[str, dict[str, dict]] = {}
     for case in cases:
@@ -188,6 +232,8 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
         'duplicate_seeds': duplicates,
         'warnings': warnings,
         'unscored': unscored,
+        'mse_rates': mse_rates,
+        'convergence': convergence,
     }
     if len(windows) > 1:
         summary['mixed_windows'] = sorted([list(w) if w else None for w in windows],
@@ -248,6 +294,20 @@ def format_summary_table(summary: dict) -> str:
                 f"| {case} | {feedback} | {e['n']} ({_seed_text(e['seeds'])}) | {outcomes} | "
                 + ' | '.join(_cell(tr.get(k), '.3f') for k in TRACKING_KEYS) + ' | '
                 + ' | '.join(_cell(tv.get(u), '.3g') for u in CONTROL_NAMES) + ' |')
+    convergence = summary.get('convergence') or {}
+    rows = [(c, o, e) for c in _sorted_cases(convergence)
+            for o, e in sorted(convergence[c].items())]
+    if rows:
+        lines += ['', 'Time to converge after the reset (the 1 s rolling RMS of every measured '
+                  "state's error below the noise's sd, and staying there), mean ± sd over the "
+                  'flights that converged:', '',
+                  '| case | observer | n (seeds) | converged | never | t_s (s) |',
+                  '|---|---|---|---|---|---|']
+        for case, name, e in rows:
+            never = str(e['never']) + (f", {e['no_threshold']} without threshold"
+                                       if e['no_threshold'] else '')
+            lines.append(f"| {case} | {name} | {e['n']} ({_seed_text(e['seeds'])}) | "
+                         f"{e['converged']} | {never} | {_cell(e['t_s'], '.3f')} |")
     for d in summary.get('duplicate_seeds') or ():
         lines.append(f"note: case {d['case']} seed {d['seed']} appears in {d['bags']} bags")
     if summary.get('mixed_windows'):

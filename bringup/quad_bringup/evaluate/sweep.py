@@ -16,6 +16,7 @@ folder keeps score.json, table.md and the configuration.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import shutil
@@ -65,7 +66,7 @@ def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
     else:
         from ..engine.inprocess import fly
         from ..runinfo import run_metadata
-        from .score import FlightData, score_received, write_run_scores, write_score_files
+        from .score import write_run_scores, write_score_files
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / 'config.json').write_text(json.dumps(cfg, indent=1, sort_keys=True))
         (out_dir / 'config.yaml').write_text(to_parameter_file(cfg))
@@ -75,10 +76,18 @@ def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
             fly(copy.deepcopy(cfg), out_dir / 'flight')
             write_run_scores(out_dir, out_dir / 'flight')
         else:
-            received = FlightData.receiving(cfg)
-            fly(copy.deepcopy(cfg), on_message=received.add_message)
-            write_score_files(out_dir, score_received(received))
+            write_score_files(out_dir, score_in_memory(cfg))
     return json.loads((out_dir / 'score.json').read_text())
+
+
+def score_in_memory(cfg: dict) -> dict:
+    """One in-process flight scored from its messages as they are sent (the score its bag
+    would get), nothing written: `--no-bag` flights and `quad tune`'s trials."""
+    from ..engine.inprocess import fly
+    from .score import FlightData, score_received
+    received = FlightData.receiving(cfg)
+    fly(copy.deepcopy(cfg), on_message=received.add_message)
+    return score_received(received)
 
 
 def sweep_task(job: dict) -> dict:
@@ -148,14 +157,11 @@ def make_jobs(args, base_sets) -> list[dict]:
     return jobs
 
 
-def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
-              show_progress: bool = True, label: str = 'quad sweep') -> dict:
-    """Flies the jobs ({name, config, engine, bag, shared_dir}: one flight each) as Dask
-    tasks (a LocalCluster on 127.0.0.1 unless `scheduler`), writes each run folder to
-    OUT/<name>/; returns {results (by name), failures, wall_s, sim_s}. A failed flight is
-    a failure entry, never the end of the others."""
-    from distributed import Client, LocalCluster, as_completed
-    out.mkdir(parents=True, exist_ok=True)
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, workers: int):
+    """A Dask client of the cluster at `scheduler`, or of a LocalCluster on 127.0.0.1 (one
+    single-threaded worker process per `workers`, no dashboards), closed afterwards."""
+    from distributed import Client, LocalCluster
     cluster = None
     if scheduler:
         client = Client(scheduler)
@@ -164,9 +170,25 @@ def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
                                host='127.0.0.1', dashboard_address=None,
                                worker_dashboard_address=None)
         client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
+              show_progress: bool = True, label: str = 'quad sweep') -> dict:
+    """Flies the jobs ({name, config, engine, bag, shared_dir}: one flight each) as Dask
+    tasks (a LocalCluster on 127.0.0.1 unless `scheduler`), writes each run folder to
+    OUT/<name>/; returns {results (by name), failures, wall_s, sim_s}. A failed flight is
+    a failure entry, never the end of the others."""
+    from distributed import as_completed
+    out.mkdir(parents=True, exist_ok=True)
     results, failures = [], []
     started = time.perf_counter()
-    try:
+    with dask_client(scheduler, workers) as client:
         futures = client.map(sweep_task, jobs, pure=False, key=[f'flight-{j["name"]}'
                                                                  for j in jobs])
         names = {f.key: j['name'] for f, j in zip(futures, jobs)}
@@ -192,10 +214,6 @@ def run_sweep(jobs: list[dict], out: Path, scheduler: str | None, workers: int,
                       flush=True)
         if show_progress:
             print(file=sys.stderr)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     wall = time.perf_counter() - started
     return {'results': sorted(results, key=lambda r: r['name']), 'failures': failures,
             'wall_s': wall, 'sim_s': sum(r['sim_s'] for r in results)}
