@@ -147,7 +147,11 @@ def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, sig, no_fault
                                                 sig=sig, need_topics=False)
     score = json.loads((out / 'score.json').read_text())
     msgs, _ = read_bag_rosbags(out / 'flight')
-    [(old, new, step)] = fallbacks(score)
+    found = fallbacks(score)
+    assert found, score['events']
+    # the first is the SMO's; an overloaded machine can see the new feedback miss its own
+    # deadline too (CI-like load: ekf -> shlnn 0.5 s later), so more are judged below
+    old, new, step = found[0]
     last = last_estimate_step(msgs, 'smo')
     assert old == 'smo' and new in ('ekf', 'shlnn', 'mlnn'), score['events']
     latency = fallback_latency(score, msgs, 'smo')
@@ -158,6 +162,7 @@ def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, sig, no_fault
         print(f'\nrealtime {sig.name} of the SMO: the machine did not keep up ({latency} steps '
               f'to fallback, {score["outcome"]}): the realtime bounds are not judged')
         return
+    assert len(found) == 1, found
     assert latency <= FALLBACK_WITHIN_STEPS, (step, last, latency)
     assert score['outcome'] == 'completed', score['events'][-5:]
     tracking = after_fault_tracking(out)
@@ -189,6 +194,14 @@ def test_dead_feedback_and_then_its_fallback_falls_back_again(tmp_path):
     score = json.loads((out / 'score.json').read_text())
     msgs, _ = read_bag_rosbags(out / 'flight')
     found = fallbacks(score)
+    check_stale_counts(score)
+    assert leftover_pids(out) == []
+    if not kept_up(score):
+        # overloaded: a live observer can miss its deadline too, so the chain may differ;
+        # the killed feedback was still replaced
+        assert found and found[0][0] == 'ekf', found
+        print(f'\nrealtime fallback chain {found}: the machine did not keep up: not judged')
+        return
     # the first healthy one of the order each time: the SMO, then (the SHLNN, or the MLNN if
     # the SHLNN was missing its own deadline at that instant: seen on a loaded machine)
     assert [(a, b) for a, b, _ in found[:1]] == [('ekf', order[0])], found
@@ -196,11 +209,8 @@ def test_dead_feedback_and_then_its_fallback_falls_back_again(tmp_path):
     latencies = [fallback_latency(score, msgs, old) for old, _, _ in found]
     print(f'\nrealtime fallback chain {found}: {latencies} steps of the plant\'s clock after '
           'the last estimates')
-    check_stale_counts(score)
-    assert leftover_pids(out) == []
-    if kept_up(score):
-        assert all(0 < n <= FALLBACK_WITHIN_STEPS for n in latencies), latencies
-        assert score['outcome'] == 'completed', score['events'][-5:]
+    assert all(0 < n <= FALLBACK_WITHIN_STEPS for n in latencies), latencies
+    assert score['outcome'] == 'completed', score['events'][-5:]
 
 
 @pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP], ids=['SIGKILL', 'SIGSTOP'])

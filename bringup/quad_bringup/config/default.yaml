@@ -42,8 +42,9 @@ run:
 training:
   ros__parameters:
     # `quad train`: offline training data and back-propagation (see bringup train.py).
-    # Case-A in-process flights; seeds >= 1000000 are reserved for training and refused as
-    # run seeds, so every evaluation is out of sample.
+    # Case-A in-process flights; seeds in [1000000, 2000000) are reserved for training, and
+    # [2000000, 3000000) for `quad tune`: both are refused as run seeds, so every evaluation
+    # is out of sample (docs/configuration.md "Seeds").
     case: A
     seeds: [1000001, 1000002, 1000003, 1000004, 1000005, 1000006, 1000007, 1000008]
     validation_seeds: [1000009]

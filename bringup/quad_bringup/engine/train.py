@@ -4,7 +4,7 @@ Section IV.A: the network is first trained offline on input-output data generate
 plant, then used online with the adaptive update. Here:
 
 - Data: case-A flights of the in-process engine (the graph's core classes), seeds from
-  `training.seeds` (>= 1,000,000, refused as run seeds: every evaluation is out of sample),
+  `training.seeds` (in [1,000,000, 2,000,000), refused as run seeds: every evaluation is out of sample),
   each with its own randomly drawn reference and wind gain (`training.excitation`) so the
   data covers more than the evaluation trajectory; flown by `training.feedback` (the SMO:
   the controls carry the chatter of observer feedback, as in use).
