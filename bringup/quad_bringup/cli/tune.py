@@ -37,9 +37,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..evaluate.tune import TuneSetup, run_tune, tuning_seeds, write_outputs
+    from ..evaluate.sweep import parse_seeds
+    from ..evaluate.tune import TuneSetup, run_tune, write_outputs
     cases = [c.strip() for c in args.cases.split(',') if c.strip()]
-    setup = TuneSetup(args.name, cases, tuning_seeds(args.tuning_seeds), args.duration,
+    setup = TuneSetup(args.name, cases, parse_seeds(args.tuning_seeds), args.duration,
                       closed_loop=args.closed_loop, config=args.config, sets=args.set or ())
     out = Path(args.out or Path('tuned') / f'{args.name}.yaml')
     print(f'quad tune {args.name}: {len(setup.dimensions)} dimensions, {args.trials} trials of '

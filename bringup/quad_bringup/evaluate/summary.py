@@ -52,6 +52,15 @@ def stats(values) -> dict:
     return {'mean': mean, 'sd': sd, 'min': min(values), 'max': max(values), 'n': n}
 
 
+def _state_stats(group: dict, states) -> dict:
+    """An observer's entry of one case: its seeds, n, stats per state and of the samples."""
+    entry = {'seeds': _sorted_seeds(group['seeds']), 'n': len(group['rows'])}
+    for state in states:
+        entry[state] = stats([row[state] for row in group['rows']])
+    entry['samples'] = stats([row.get('n', 0) for row in group['rows']])
+    return entry
+
+
 def _case_key(case) -> str:
     return UNKNOWN if case is None else str(case)
 
@@ -154,21 +163,13 @@ def summarise(scores: list[dict], problems: list[dict] | None = None) -> dict:
             group = mse_values.get(case, {}).get(name)
             if group is None:
                 continue
-            entry = {'seeds': _sorted_seeds(group['seeds']), 'n': len(group['rows'])}
-            for state in STATES:
-                entry[state] = stats([row[state] for row in group['rows']])
-            entry['samples'] = stats([row.get('n', 0) for row in group['rows']])
-            mse.setdefault(case, {})[name] = entry
+            mse.setdefault(case, {})[name] = _state_stats(group, STATES)
 
     mse_rates: dict[str, dict[str, dict]] = {}
     for case in _sorted_cases(rate_values):
         for name in sorted(rate_values[case]):
-            group = rate_values[case][name]
-            entry = {'seeds': _sorted_seeds(group['seeds']), 'n': len(group['rows'])}
-            for state in RATE_STATES:
-                entry[state] = stats([row[state] for row in group['rows']])
-            entry['samples'] = stats([row.get('n', 0) for row in group['rows']])
-            mse_rates.setdefault(case, {})[name] = entry
+            mse_rates.setdefault(case, {})[name] = _state_stats(rate_values[case][name],
+                                                                RATE_STATES)
 
     convergence: dict[str, dict[str, dict]] = {}
     for case in _sorted_cases(convergence_values):

@@ -38,7 +38,7 @@ import yaml
 
 from ..config import ConfigError, TUNING_SEEDS, check_seed, resolve
 from .summary import STATES
-from .sweep import dask_client, parse_seeds, score_in_memory
+from .sweep import dask_client, score_in_memory
 
 DEFAULT_TUNING_SEEDS = '2000001-2000003'
 DEFAULT_BATCH = 4
@@ -108,12 +108,12 @@ class TuneSetup:
 
     def trial_config(self, flight: dict, point: dict) -> dict:
         """One flight's configuration with NAME's section set to the point."""
-        from quad_observers.search import section_overlay
         cfg = copy.deepcopy(flight)
-        cfg[self.name].update(section_overlay(self.space, point, self.section))
+        cfg[self.name].update(self.overlay(point))
         return cfg
 
     def overlay(self, point: dict) -> dict:
+        """NAME's section keys the point sets."""
         from quad_observers.search import section_overlay
         return section_overlay(self.space, point, self.section)
 
@@ -299,7 +299,3 @@ def write_outputs(record: dict, out) -> dict:
     history_plot(record, files['plot'])
     return dict(files, overlay=out)
 
-
-def tuning_seeds(text: str) -> list[int]:
-    seeds = parse_seeds(text)
-    return [check_seed(s, TUNING_SEEDS, '--tuning-seeds') for s in seeds]

@@ -21,7 +21,6 @@ from __future__ import annotations
 import copy
 import itertools
 import json
-import math
 from pathlib import Path
 
 import yaml
@@ -30,7 +29,7 @@ from ..config import ConfigError
 from .paired import compare_scores, compare_values, with_holm
 from .summary import STATES, summarise
 from .sweep import run_sweep
-from .tune import DIVERGED_RMSE_M
+from .tune import DIVERGED_RMSE_M, flight_value
 
 TUNED_SEEDS = '101-120'
 SUFFIX = '_tuned'
@@ -105,11 +104,9 @@ def jobs(tuned: dict, seeds, duration_s, cases='ABC') -> list[dict]:
 
 
 def tracking_value(score: dict) -> float:
-    """The 3D tracking RMSE (m) of a flight; one that did not complete counts DIVERGED_RMSE_M."""
-    tr = score.get('tracking_rmse') or {}
-    if score.get('outcome') != 'completed' or not all(k in tr for k in 'xyz'):
-        return DIVERGED_RMSE_M
-    return math.sqrt(tr['x'] ** 2 + tr['y'] ** 2 + tr['z'] ** 2)
+    """The 3D tracking RMSE (m) of a flight, the closed-loop tuning's value (a flight that did
+    not complete counts DIVERGED_RMSE_M)."""
+    return flight_value(score, '', closed_loop=True)
 
 
 def _tracking_rows(by_group: dict, pairs) -> list[dict]:
