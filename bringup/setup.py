@@ -29,5 +29,6 @@ setup(
         'quad = quad_bringup.cli:main',
         'recorder_node = quad_bringup.record.recorder_node:main',
         'player_node = quad_bringup.record.player_node:main',
+        'container_node = quad_bringup.launch.container:main',
     ]},
 )

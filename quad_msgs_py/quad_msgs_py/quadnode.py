@@ -14,8 +14,10 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from . import callbacks
 from . import diagnostics as D
 from . import convert as C
+from . import faults as F
 from .convert import MessageError, header_ns, raw_stamp_ns
 from . import topics as T
 from .graph import LAUNCHED_ENV, active_observers, expected_subscribers, graph_plan, is_replay
@@ -35,6 +37,10 @@ class QuadNode(Node):
 
     def __init__(self, node_name: str, config: dict, joining: tuple[str, ...] = ()):
         """joining: observers started into the running graph, beyond the configured ones."""
+        #: injected faults (quad_msgs_py.faults): run.faults' for this node, and quad fault's
+        self.faults = F.FaultState([f for f in F.parse_schedule(config['run'].get('faults'))
+                                    if f.node == node_name], float(config['run']['rate_hz']))
+        self._all_publishers: list = []           # this node's (silenced by a fault)
         super().__init__(node_name)
         self.config = config
         run = config['run']
@@ -56,6 +62,64 @@ class QuadNode(Node):
         self._next_health_step: int | None = None
         self.event_counts: dict[str, int] = {}
         self._own_section = _UNDECLARED           # declare_configuration sets it
+
+    # -- every callback and publisher: faults and the container's watch --------------------
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        return super().create_subscription(msg_type, topic, self._guarded(callback, topic),
+                                           qos_profile, **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        return super().create_timer(timer_period_sec,
+                                    self._guarded(callback, f'timer {timer_period_sec:g} s'),
+                                    *args, **kwargs)
+
+    def create_publisher(self, *args, **kwargs):
+        pub = super().create_publisher(*args, **kwargs)
+        mine = self.__dict__.get('_all_publishers')   # (None: rclpy's own, in Node.__init__)
+        if mine is not None:
+            mine.append(pub)
+            if self.faults.silent:
+                pub.publish = _dropped
+        return pub
+
+    def _guarded(self, callback, what: str):
+        """The callback as the executor calls it: nothing while the node is frozen (a
+        `freeze` fault), and told to the container's CallbackWatch when there is one."""
+        faults = self.faults
+        label = f'{getattr(callback, "__name__", "callback")} ({what})'
+
+        def guarded(*args):
+            if faults.frozen:
+                return None
+            return callback(*args)
+        guarded.__name__ = label
+        watch = callbacks.ACTIVE
+        return guarded if watch is None else watch.wrap(self.get_name(), label, guarded)
+
+    def fault_step(self, k: int) -> None:
+        """Called by the node at each step k it handles: begin the faults due at k (each
+        reported as a `fault` event stamped k, before it can silence the node)."""
+        if self.faults.next_step is None or k < self.faults.next_step:
+            return
+        for fault in self.faults.due(k):
+            self._begin_fault(fault, k)
+
+    def _begin_fault(self, fault, k: int) -> None:
+        """Report the fault (stamped k) while the node can still publish, then apply it."""
+        stamp = C.stamp_ns(max(k, 0), self.rate_hz)
+        if fault.kind != F.CLEAR:
+            self.event('fault', f'{fault.describe()} from step {k}', stamp)
+        if fault.kind == F.STALL:
+            time.sleep(fault.for_s)           # the callback handling step k blocks
+            return
+        self.faults.apply(fault)
+        for pub in self._all_publishers:
+            if self.faults.silent:
+                pub.publish = _dropped
+            else:
+                pub.__dict__.pop('publish', None)
+        if fault.kind == F.CLEAR:
+            self.event('fault', f'cleared at step {k}', stamp)
 
     # -- construction helpers ----------------------------------------------------------
     def publisher(self, topic: str, msg_type=None):
@@ -257,6 +321,10 @@ class QuadNode(Node):
                     f'parameter {name}: the parameter file gives {_plain(declared)!r}, the '
                     f'resolved configuration (--config) {value!r}; start the node from one '
                     'resolved configuration (the run folder\'s config.json and params.yaml)')
+        self.declare_parameter(F.PARAMETER, '', ParameterDescriptor(
+            name=F.PARAMETER, type=_PARAMETER_TYPES['string'],
+            description='inject a fault: silent, nan, stall[:SECONDS], freeze, clear '
+                        '(quad fault; docs/protocol.md "Injected faults")'))
         self.add_on_set_parameters_callback(self._on_set_configuration)
 
     def _on_set_configuration(self, params):
@@ -267,6 +335,12 @@ class QuadNode(Node):
         from rcl_interfaces.msg import SetParametersResult
 
         from . import parameters as P
+        faults = [p for p in params if p.name == F.PARAMETER]
+        if faults:
+            if len(params) > 1:
+                return SetParametersResult(successful=False, reason=f'{F.PARAMETER} is set '
+                                           'alone, not with other parameters')
+            return self._on_fault_request(str(faults[0].value))
         handled = {p.name: _plain(p.value) for p in params if p.name in self._handled_parameters}
         flat = {p.name: _plain(p.value) for p in params
                 if p.name in self._live_parameters and p.name not in self._handled_parameters}
@@ -287,6 +361,20 @@ class QuadNode(Node):
             self.apply_handled(handled)
         return SetParametersResult(successful=True)
 
+    def _on_fault_request(self, text: str):
+        """`quad fault`: begins at the next step this node handles; `clear` at once (a
+        frozen node handles no step, but its parameter service still answers)."""
+        from rcl_interfaces.msg import SetParametersResult
+        try:
+            fault = F.parse_request(self.get_name(), text)
+        except F.FaultError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if fault.kind == F.CLEAR:
+            self._begin_fault(fault, self.step_of(self._last_stamp_ns))
+        else:
+            self.faults.request(fault)
+        return SetParametersResult(successful=True)
+
     def check_handled(self, values: dict) -> str | None:
         """The refusal of new values of the `handled` keys, None to accept (override)."""
         return f'{self.get_name()} takes no {", ".join(values)}'
@@ -304,6 +392,10 @@ class QuadNode(Node):
 
 
 _UNDECLARED = object()
+
+
+def _dropped(msg) -> None:
+    """A silenced publisher's publish (a `silent` or `freeze` fault)."""
 
 
 class ConfigurationMismatch(RuntimeError):
@@ -349,7 +441,15 @@ def node_main(description: str, make_node, argv=None, add_arguments=None):
 
 
 def spin(node_factory, argv=None):
-    """Create the node and spin it until it finishes or SIGINT/SIGTERM; clean up always.
+    """One node in this process: spin_nodes with one."""
+    spin_nodes([('node', node_factory)], argv)
+
+
+def spin_nodes(factories, argv=None, exit_with=()):
+    """Create the nodes ((name, factory) in start order) and spin them on one executor until
+    each has finished (a finished node is destroyed at once, the others go on), until one in
+    `exit_with` has, or until SIGINT/SIGTERM; clean up always. The nodes' last words
+    (on_shutdown) run in reverse start order, so producers stop before the recorder.
 
     The signals only set a flag the loop checks between callbacks, so a callback is never
     interrupted half-way (and the node's on_shutdown, e.g. the recorder closing its bag, runs
@@ -361,19 +461,42 @@ def spin(node_factory, argv=None):
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    nodes: list = []
+    executor = None
     try:
-        node = node_factory()
         executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.finished and not stop:
+        for _name, factory in factories:
+            node = factory()
+            nodes.append(node)
+            executor.add_node(node)
+        while rclpy.ok() and nodes and not stop:
             executor.spin_once(timeout_sec=0.05)
+            for node in [n for n in nodes if n.finished]:
+                nodes.remove(node)
+                _last_words(node, executor)
+                if node.get_name() in exit_with:
+                    stop.append('exit_with')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        errors = []
+        for node in reversed(nodes):          # each node's, whatever another's did
             try:
-                node.on_shutdown()
-            finally:
-                node.destroy_node()
+                _last_words(node, executor)
+            except Exception as exc:  # noqa: BLE001 - raised below, after the others
+                errors.append(exc)
         rclpy.try_shutdown()
+        if errors:
+            raise errors[0]
+
+
+def _last_words(node, executor) -> None:
+    try:
+        node.on_shutdown()
+    finally:
+        if executor is not None:
+            try:
+                executor.remove_node(node)
+            except Exception:  # noqa: BLE001 - it may never have been added
+                pass
+        node.destroy_node()

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
+from quad_msgs_py import faults as F
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py import wire as W
@@ -220,7 +221,9 @@ class ObserverNode(QuadNode):
         if result.estimate is None:
             return
         self._last_stamp_ns = stamp
-        self.pub_estimate.publish(W.encode_odometry(result.estimate, stamp))
+        self.fault_step(result.k)
+        estimate = F.nan_like(result.estimate) if self.faults.nan else result.estimate
+        self.pub_estimate.publish(W.encode_odometry(estimate, stamp))
         if not self.realtime:
             if result.k % int(round(self.rate_hz)) == 0:
                 self.health(stamp, self.host.diagnostics(result.k))

@@ -22,6 +22,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import String
 
 from quad_msgs_py import convert as C
+from quad_msgs_py import faults as F
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py import wire as W
@@ -150,9 +151,12 @@ class ControllerNode(QuadNode):
             # (realtime: over the skipped steps too; None: the configured step, lockstep)
             dt = (decision.skipped + 1) / self.rate_hz if decision.skipped else None
             out = self.core.step(k / self.rate_hz, decision.estimate, dt)
+            self.fault_step(k)
+            rotor_cmd, U = ((F.nan_like(out.rotor_cmd), F.nan_like(out.U)) if self.faults.nan
+                            else (out.rotor_cmd, out.U))
             self.pub_rotor_cmd.publish(W.encode_rotors(
-                out.rotor_cmd, rotor_thrusts(out.rotor_cmd, self.core.model), stamp))
-            self.pub_control.publish(W.encode_control(out.U, stamp))
+                rotor_cmd, rotor_thrusts(rotor_cmd, self.core.model), stamp))
+            self.pub_control.publish(W.encode_control(U, stamp))
             self.pub_reference.publish(W.encode_odometry(out.reference, stamp))
             if self.clock_step is not None:
                 self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))

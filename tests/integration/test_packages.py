@@ -25,6 +25,7 @@ EXECUTABLES = [
     ('quad_smc', 'controller_node', 'quad_smc.node', '--config'),
     ('quad_bringup', 'recorder_node', 'quad_bringup.record.recorder_node', '--metadata'),
     ('quad_bringup', 'player_node', 'quad_bringup.record.player_node', '--config'),
+    ('quad_bringup', 'container_node', 'quad_bringup.launch.container', '--nodes'),
     ('quad_bringup', 'quad', 'quad_bringup.cli', 'fly'),
 ]
 

@@ -23,14 +23,17 @@ def add_config_options(parser, case: bool = True) -> None:
 
 def add_flight_options(parser) -> None:
     """What configures one flight beyond add_config_options (`quad fly`, `quad config
-    resolve`): --seed, --duration, --rate, --observers, --feedback, --realtime, --no-wind,
-    --no-noise."""
+    resolve`): --seed, --duration, --rate, --observers, --feedback, --realtime, --layout,
+    --no-wind, --no-noise."""
     parser.add_argument('--seed', type=int)
     parser.add_argument('--duration', type=float, help='flight length (s)')
     parser.add_argument('--rate', type=float, help='step rate (Hz)')
     parser.add_argument('--observers', help='comma-separated observer names')
     parser.add_argument('--feedback', help='observer feeding the controller')
     parser.add_argument('--realtime', action='store_true', help='step on the wall clock')
+    parser.add_argument('--layout', help='which nodes share a process: composed (one container '
+                        'process), processes (one per node) or groups "plant,controller;smo;'
+                        'recorder" (run.layout; docs/protocol.md "Process layout")')
     parser.add_argument('--no-wind', action='store_true')
     parser.add_argument('--no-noise', action='store_true')
 
@@ -55,6 +58,8 @@ def config_from_args(args, pin_weights: bool = True) -> dict:
             sets.append('run.truth_oracle=true')
     if getattr(args, 'realtime', False):
         overrides['mode'] = 'realtime'
+    if getattr(args, 'layout', None):
+        overrides['layout'] = args.layout
     return resolve(args.config, sets, pin_weights=pin_weights, **overrides)
 
 

@@ -393,6 +393,14 @@ def validate(cfg: dict) -> None:
         if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
             raise ConfigError(f'run.realtime.{key} must be an integer >= {lowest}, '
                               f'got {value!r}')
+    from quad_msgs_py.faults import parse_schedule
+
+    from .layout import process_groups, run_nodes
+    try:
+        process_groups(run.get('layout'), run_nodes(cfg))
+        parse_schedule(run.get('faults'), run_nodes(cfg))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     window = run['recorder_window_steps']
     if isinstance(window, bool) or not isinstance(window, int) or window < 1:
         raise ConfigError(f'run.recorder_window_steps must be an integer >= 1, got {window!r}')

@@ -19,6 +19,14 @@ run:
     duration_s: 100.0           # flight length (reference: climb to 15 m by 50 s, return by 100 s)
     rate_hz: 200.0              # step rate of the graph (dt = 1/rate)
     mode: lockstep              # lockstep | realtime
+    # Which nodes share a process (docs/protocol.md "Process layout"): composed (every node
+    # in one container process, one executor), processes (one per node), or groups
+    # "plant,controller;smo;recorder". Never changes a number; composed is the measured
+    # faster one on 2 cores (docs/results.md "Process layouts").
+    layout: composed
+    # Injected faults (docs/protocol.md "Injected faults"): [{node: smo, at_s: 6.0, kind: silent}];
+    # kinds silent, nan, stall (for_s: how long its callback blocks; default 1 s), freeze
+    faults: []
     timeout_s: 2.0              # wall time the plant waits for a node before dropping it (lockstep)
     startup_timeout_s: 30.0     # wall time allowed for discovery and matching before step 0
     recorder_window_steps: 100  # the plant runs at most this many steps ahead of the recorder

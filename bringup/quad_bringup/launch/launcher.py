@@ -1,9 +1,12 @@
 """Starts a run's node graph, watches it, records it, stops it, scores it.
 
-Every node runs in its own process and process group (`os.setsid`), with a parent-death
-signal so no node outlives a SIGKILLed launcher. Shutdown: producers first (plant,
-controller, observers), the recorder last, each group SIGINT -> SIGTERM -> SIGKILL (each
-followed by SIGCONT, so a stopped process gets it too).
+The nodes run in the processes `run.layout` names (quad_bringup.config.layout: one
+container process for all, one process per node, or groups; a group of more than one node is
+a container, quad_bringup.launch.container). Every process has its own process group
+(`os.setsid`) and a parent-death signal so none outlives a SIGKILLed launcher. Shutdown:
+processes without the recorder first, the recorder's last (a container stops its producers
+before its recorder), each group SIGINT -> SIGTERM -> SIGKILL (each followed by SIGCONT, so
+a stopped process gets it too).
 
 Watchdogs (wall time): before step 0, `run.startup_timeout_s` (the plant aborts then);
 after it, a run ends when neither the recorder's progress nor /diagnostics (the plant's
@@ -28,7 +31,7 @@ from quad_msgs_py.parameters import node_parameter_file
 from ..runinfo import run_metadata
 from .processes import NodeProcess, cpu_seconds, spawn, stop
 from .domain import DomainLease, apply_to_this_process, run_environment
-from quad_msgs_py.graph import LAUNCHED_ENV, active_observers, is_replay
+from quad_msgs_py.graph import LAUNCHED_ENV, RECORDER, PLANT, active_observers, is_replay
 from quad_msgs_py import topics as T
 
 CPU_SAMPLE_S = 0.25
@@ -106,6 +109,27 @@ def write_run_files(cfg: dict, out_dir: Path) -> tuple[Path, Path, Path]:
     metadata_path = out_dir / 'run_metadata.json'
     metadata_path.write_text(json.dumps(run_metadata(cfg), indent=1, sort_keys=True))
     return config_path, params_path, metadata_path
+
+
+def process_commands(cfg: dict, config_path: Path, bag_dir: Path, metadata_path: Path,
+                     params_path: Path | None = None,
+                     foxglove: str | None = None) -> list[tuple[str, list[str], list]]:
+    """(process name, its nodes, argv) for every process of run.layout, in start order: a
+    lone node's own executable (node_commands), a group's container_node."""
+    from ..config.layout import named_groups, run_nodes
+    own = dict(node_commands(cfg, config_path, bag_dir, metadata_path, params_path, foxglove))
+    out = []
+    for name, nodes in named_groups(cfg['run']['layout'], run_nodes(cfg)):
+        if len(nodes) == 1:
+            out.append((name, nodes, own[nodes[0]]))
+            continue
+        argv = [sys.executable, '-m', 'quad_bringup.launch.container', '--config',
+                str(config_path), '--nodes', ','.join(nodes)]
+        if RECORDER in nodes:
+            argv += ['--out', str(bag_dir), '--metadata', str(metadata_path),
+                     '--exit-with', RECORDER] + (['--foxglove', foxglove] if foxglove else [])
+        out.append((name, nodes, _with_parameters([(name, argv)], params_path)[0][1]))
+    return out
 
 
 def node_commands(cfg: dict, config_path: Path, bag_dir: Path, metadata_path: Path,
@@ -221,11 +245,11 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True,
     end_wall = None
     reason = ''
     try:
-        for name, argv in node_commands(cfg, config_path, bag_dir, metadata_path,
-                                        params_path, foxglove):
-            processes.append(spawn(name, argv, env, log_dir))
+        for name, nodes, argv in process_commands(cfg, config_path, bag_dir, metadata_path,
+                                                  params_path, foxglove):
+            processes.append(spawn(name, argv, env, log_dir, nodes))
         write_graph_json(out_dir, run_id, lease.domain_id, processes, live=True)
-        by_name = {p.name: p for p in processes}
+        host = {node: p for p in processes for node in p.nodes}   # node -> its process
         # Hang watchdogs: the plant's own timeouts end a stuck flight long before.
         startup_limit = float(cfg['run']['startup_timeout_s']) + timeout_s + 10
         stall_limit = stall_limit_s(cfg, len(processes))
@@ -251,30 +275,32 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True,
             if state['end'] is not None and end_wall is None:
                 end_wall = now
                 live.flying = False
-            if not by_name['recorder'].alive():
+            if not host[RECORDER].alive():
                 break                                   # bag finished (or recorder died)
             if stop_requested:
                 reason = f'stopped by signal {signal.Signals(stop_requested[0]).name}'
                 break
-            if not by_name['plant'].alive() and state['end'] is None:
-                reason = f'plant exited with code {by_name["plant"].popen.returncode}'
+            if not host[PLANT].alive() and state['end'] is None:
+                reason = (f'plant exited with code {host[PLANT].popen.returncode}'
+                          + _process_of(host[PLANT]))
                 break
             if end_wall is not None and now - end_wall > recorder_grace_s(cfg):
                 reason = (f'the recorder had not finished {recorder_grace_s(cfg):.0f} s after '
-                          'the end of the flight; stopped')
+                          'the end of the flight; stopped' + blocked_callbacks(processes))
                 break
             limit = startup_limit if first_progress_wall is None else stall_limit
             if end_wall is None and now - last_advance_wall > limit:
-                reason = f'no step for {limit:.0f} s (hang watchdog)'
+                reason = (f'no step for {limit:.0f} s (hang watchdog)'
+                          + blocked_callbacks(processes))
                 break
         finished_wall = time.monotonic()
         cpu['launcher'] = time.process_time() - launcher_cpu0
         progress.update((max(state['progress'], 0) + 1) / rate, final=True)
     finally:
         live.flying = False
-        producers = [p for p in processes if p.name != 'recorder']
-        stop(producers)
-        stop([p for p in processes if p.name == 'recorder'])
+        recorder = [p for p in processes if RECORDER in p.nodes]
+        stop([p for p in processes if p not in recorder])
+        stop(recorder)
         write_graph_json(out_dir, run_id, lease.domain_id, processes, live=False)
         executor.shutdown()
         monitor.destroy_node()
@@ -285,7 +311,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True,
 
     exit_codes = {p.name: p.popen.returncode for p in processes}
     recovered = None
-    if exit_codes.get('recorder') != 0:
+    if host[RECORDER].popen.returncode != 0:
         recovered = recover_bag(bag_dir)
     end = state['end'] or {}
     outcome = end.get('outcome', 'aborted')
@@ -329,13 +355,47 @@ def introspect(node, cfg: dict) -> dict:
     return topics
 
 
+def _process_of(process) -> str:
+    """' (in process NAME with NODES)' for a node in a container, else ''."""
+    if len(process.nodes) == 1:
+        return ''
+    return f' (in process {process.name} with {", ".join(process.nodes)})'
+
+
+def blocked_callbacks(processes) -> str:
+    """'; NODE's callback CALLBACK holds process P (for S s so far)' for each container whose
+    log says a callback is holding its thread (quad_msgs_py.callbacks), else ''."""
+    from quad_msgs_py.callbacks import last_blocked
+    found = []
+    for p in processes:
+        if len(p.nodes) < 2 or not p.alive():
+            continue
+        try:
+            record = last_blocked(p.log_path.read_text(errors='replace'))
+        except OSError:
+            continue
+        if record is not None:
+            found.append(f"; {record.get('node')}'s callback {record.get('callback')} holds "
+                         f"process {p.name} ({', '.join(p.nodes)}): {record.get('held_s')} s "
+                         'when last reported')
+    return ''.join(found)
+
+
 def write_graph_json(out_dir: Path, run_id: str, domain_id: int, processes, live: bool,
                      topics: dict | None = None):
+    """graph.json: the run's domain, every node (its process's pid, argv and log, and the
+    process's name) and every process (its nodes), the topics as discovery saw them."""
     path = out_dir / 'graph.json'
     previous = json.loads(path.read_text()) if path.exists() else {}
+    nodes, by_process = {}, {}
+    for p in processes:
+        by_process[p.name] = {'pid': p.pid, 'nodes': list(p.nodes), 'argv': p.argv,
+                              'log': str(p.log_path)}
+        for node in p.nodes:
+            nodes[node] = {'pid': p.pid, 'argv': p.argv, 'log': str(p.log_path),
+                           'process': p.name}
     graph = {'run_id': run_id, 'domain_id': domain_id, 'launcher_pid': os.getpid(),
-             'live': live, 'nodes': {p.name: {'pid': p.pid, 'argv': p.argv,
-                                              'log': str(p.log_path)} for p in processes},
+             'live': live, 'nodes': nodes, 'processes': by_process,
              'topics': topics if topics is not None else previous.get('topics', {})}
     tmp = out_dir / 'graph.json.tmp'
     tmp.write_text(json.dumps(graph, indent=1))

@@ -142,5 +142,5 @@ class LiveObservers:
         if change['action'] == M.LEFT:
             self.members.discard(change['name'])
             from .processes import stop          # it exits by itself; make sure of it
-            mine = [p for p in self.processes if p.name == change['name'] and p.alive()]
+            mine = [p for p in self.processes if p.nodes == (change['name'],) and p.alive()]
             threading.Thread(target=stop, args=(mine,), daemon=True).start()

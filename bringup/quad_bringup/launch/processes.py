@@ -27,10 +27,15 @@ def _die_with_parent():
 
 @dataclass
 class NodeProcess:
+    """One process of the graph: a node's, or a container's (`nodes`: the nodes it hosts)."""
     name: str
     argv: list
     popen: subprocess.Popen
     log_path: Path
+    nodes: tuple = ()
+
+    def __post_init__(self):
+        self.nodes = tuple(self.nodes) or (self.name,)
 
     @property
     def pid(self) -> int:
@@ -40,14 +45,14 @@ class NodeProcess:
         return self.popen.poll() is None
 
 
-def spawn(name: str, argv: list, env: dict, log_dir: Path) -> NodeProcess:
+def spawn(name: str, argv: list, env: dict, log_dir: Path, nodes=()) -> NodeProcess:
     log_path = log_dir / f'{name}.log'
     log = open(log_path, 'wb')
     popen = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT,
                              stdin=subprocess.DEVNULL, start_new_session=True,
                              preexec_fn=_die_with_parent)
     log.close()
-    return NodeProcess(name, argv, popen, log_path)
+    return NodeProcess(name, argv, popen, log_path, tuple(nodes))
 
 
 def cpu_seconds(pid: int) -> float | None:

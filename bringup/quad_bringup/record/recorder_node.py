@@ -195,6 +195,7 @@ class RecorderNode(QuadNode):
         self.progress = self.steps.progress()
         if self.progress > self.published_progress:
             self.published_progress = self.progress
+            self.fault_step(self.progress)
             self.pub_progress.publish(Int64(data=self.progress))
         self.maybe_finish()
 
