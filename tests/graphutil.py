@@ -136,8 +136,10 @@ def signal_mid_flight(out: Path, node: str, at_s: float, *fly_args, sig=signal.S
     """Fly `quad fly *fly_args`, send `sig` to `node` at sim time `at_s` (from the /clock
     callback), wait for the run to end. Returns (process, stderr, graph.json, sim time of
     the signal: None if the flight ended before it, allowed only when not `must_reach`);
-    subprocess.TimeoutExpired after `timeout` s (a hang), the process killed."""
-    proc, graph = start_flight(out, *fly_args, need_topics=need_topics)
+    subprocess.TimeoutExpired after `timeout` s (a hang), the process killed. A signal to one
+    node is a test of process isolation: the flight's layout is `processes` unless
+    fly_args name another (`--layout composed`: the signal reaches the container)."""
+    proc, graph = start_flight(out, *with_layout(fly_args), need_topics=need_topics)
     try:
         with graph_session(graph['domain_id']) as session:
             t_signal = session.signal_at(at_s, graph['nodes'][node]['pid'], sig,
@@ -150,6 +152,43 @@ def signal_mid_flight(out: Path, node: str, at_s: float, *fly_args, sig=signal.S
             proc.kill()
             proc.wait()
     return proc, err, graph, t_signal
+
+
+#: The faults a test injects: a signal to the node's process (processes layout: process
+#: isolation), or a fault of run.faults (composed layout: the node shares its process).
+SIGNAL_FAULTS = {'SIGKILL': signal.SIGKILL, 'SIGSTOP': signal.SIGSTOP}
+INJECTED_FAULTS = ('silent', 'freeze')
+
+
+def fault_mid_flight(out: Path, node: str, fault: str, at_s: float, *fly_args,
+                     timeout: float = HANG_WATCHDOG_S, need_topics: bool = False):
+    """`quad fly *fly_args` with `fault` of `node` at sim time `at_s`: SIGKILL or SIGSTOP
+    (signal_mid_flight, processes layout), or an injected fault (run.faults: silent, freeze,
+    nan, stall; composed layout unless fly_args name one). Returns (process, stderr,
+    graph.json, sim time the fault began: None if the flight ended before it)."""
+    if fault in SIGNAL_FAULTS:
+        return signal_mid_flight(out, node, at_s, *fly_args, sig=SIGNAL_FAULTS[fault],
+                                 timeout=timeout, need_topics=need_topics, must_reach=False)
+    spec = f'run.faults=[{{node: {node}, at_s: {at_s}, kind: {fault}}}]'
+    proc, graph = start_flight(out, *with_layout(fly_args, 'composed'), '--set', spec,
+                               need_topics=need_topics)
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    score = json.loads((Path(out) / 'score.json').read_text())
+    began = [e['t'] for e in score['events']
+             if e['kind'] == 'fault' and e['detail'].startswith(f'{node} {fault}')]
+    return proc, err, json.loads((Path(out) / 'graph.json').read_text()), \
+        (began[0] if began else None)
+
+
+def with_layout(fly_args, layout: str = 'processes') -> tuple:
+    """`quad fly` arguments flying `layout` unless they name one (--layout)."""
+    fly_args = tuple(map(str, fly_args))
+    return fly_args if '--layout' in fly_args else (*fly_args, '--layout', layout)
 
 
 def switch_events(score: dict) -> list[tuple[str, str, int]]:

@@ -20,7 +20,8 @@ __all__ = ['EVENT_KINDS', 'OK', 'WARN', 'ERROR', 'STALE', 'event_status', 'parse
 EVENT_KINDS = ('timeout', 'fallback', 'switch', 'nan', 'diverged', 'duplicate', 'late',
                'bad_input', 'observer', 'join', 'leave',   # observer: any other event an observer core reports
                'overload',   # realtime plant: the machine is not keeping up with the wall clock
-               'param')      # a live parameter change (quad_msgs_py.parameters.param_detail)
+               'param',      # a live parameter change (quad_msgs_py.parameters.param_detail)
+               'fault')      # an injected fault began (quad_msgs_py.faults)
 _ERROR_KINDS = frozenset({'diverged', 'nan'})
 EVENT_SUFFIX = ': event'
 HEALTH_SUFFIX = ': health'

@@ -30,12 +30,6 @@ DEFAULT_STALL_S = 1.0
 NO_VALUES = ('recorder',)
 
 
-def nan_like(values):
-    """The step output of a node under a `nan` fault: the same shape, every value NaN."""
-    import numpy as np
-    return np.full(np.shape(values), np.nan)
-
-
 class FaultError(ValueError):
     """A fault that cannot be injected (the message says why)."""
 

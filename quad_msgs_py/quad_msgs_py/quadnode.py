@@ -108,7 +108,7 @@ class QuadNode(Node):
         """Report the fault (stamped k) while the node can still publish, then apply it."""
         stamp = C.stamp_ns(max(k, 0), self.rate_hz)
         if fault.kind != F.CLEAR:
-            self.event('fault', f'{fault.describe()} from step {k}', stamp)
+            self.event('fault', f'{self.get_name()} {fault.describe()} from step {k}', stamp)
         if fault.kind == F.STALL:
             time.sleep(fault.for_s)           # the callback handling step k blocks
             return
@@ -119,7 +119,7 @@ class QuadNode(Node):
             else:
                 pub.__dict__.pop('publish', None)
         if fault.kind == F.CLEAR:
-            self.event('fault', f'cleared at step {k}', stamp)
+            self.event('fault', f'{self.get_name()} cleared at step {k}', stamp)
 
     # -- construction helpers ----------------------------------------------------------
     def publisher(self, topic: str, msg_type=None):
@@ -362,17 +362,17 @@ class QuadNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_fault_request(self, text: str):
-        """`quad fault`: begins at the next step this node handles; `clear` at once (a
-        frozen node handles no step, but its parameter service still answers)."""
+        """`quad fault`: begins at the next step this node handles, and is reported there.
+        A `clear` unfreezes the node at once (a frozen node handles no step, but its
+        parameter service still answers), the rest of it at that next step."""
         from rcl_interfaces.msg import SetParametersResult
         try:
             fault = F.parse_request(self.get_name(), text)
         except F.FaultError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         if fault.kind == F.CLEAR:
-            self._begin_fault(fault, self.step_of(self._last_stamp_ns))
-        else:
-            self.faults.request(fault)
+            self.faults.frozen = False
+        self.faults.request(fault)
         return SetParametersResult(successful=True)
 
     def check_handled(self, values: dict) -> str | None:

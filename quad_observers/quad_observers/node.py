@@ -27,10 +27,10 @@ from __future__ import annotations
 
 from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
-from quad_msgs_py import faults as F
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py import wire as W
+from quad_msgs_py import wire_nan as WN
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import mix
@@ -222,8 +222,8 @@ class ObserverNode(QuadNode):
             return
         self._last_stamp_ns = stamp
         self.fault_step(result.k)
-        estimate = F.nan_like(result.estimate) if self.faults.nan else result.estimate
-        self.pub_estimate.publish(W.encode_odometry(estimate, stamp))
+        self.pub_estimate.publish(WN.odometry(stamp) if self.faults.nan else
+                                  W.encode_odometry(result.estimate, stamp))
         if not self.realtime:
             if result.k % int(round(self.rate_hz)) == 0:
                 self.health(stamp, self.host.diagnostics(result.k))

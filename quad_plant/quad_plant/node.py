@@ -12,7 +12,7 @@ import time
 
 from std_msgs.msg import Int64, String
 
-from quad_msgs_py import convert as C, faults as F, sync as M, topics as T, wire as W
+from quad_msgs_py import convert as C, sync as M, topics as T, wire as W, wire_nan as WN
 from quad_msgs_py.graph import nodes_that_announce
 from quad_msgs_py.matching import StampMatcher
 from quad_msgs_py.qos import qos_for
@@ -177,11 +177,11 @@ class PlantNode(QuadNode):
         self.k = s.k
         stamp = self._last_stamp_ns = C.stamp_ns(s.k, self.rate_hz)
         self.fault_step(s.k)
-        measurement = F.nan_like(s.measurement) if self.faults.nan else s.measurement
         # The measurement is on the critical path of the step: first. (Serialized by the
         # wire codecs: the bytes rclpy would send, without building message objects.)
-        self.pub_measurement.publish(W.encode_measurement(measurement, stamp,
-                                                          self.noise_variance))
+        self.pub_measurement.publish(
+            WN.measurement(stamp, self.noise_variance) if self.faults.nan else
+            W.encode_measurement(s.measurement, stamp, self.noise_variance))
         self.pub_truth.publish(W.encode_odometry(s.state, stamp))
         self.pub_wind.publish(W.encode_wind(s.wind, stamp))
         self.pub_rotors.publish(W.encode_rotors(s.rotor_speeds, s.thrusts, stamp))

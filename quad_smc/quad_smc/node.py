@@ -22,10 +22,10 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import String
 
 from quad_msgs_py import convert as C
-from quad_msgs_py import faults as F
 from quad_msgs_py import sync as M
 from quad_msgs_py import topics as T
 from quad_msgs_py import wire as W
+from quad_msgs_py import wire_nan as WN
 from quad_msgs_py.quadnode import QuadNode, node_main
 from quad_plant.mixing import rotor_thrusts
 
@@ -152,11 +152,13 @@ class ControllerNode(QuadNode):
             dt = (decision.skipped + 1) / self.rate_hz if decision.skipped else None
             out = self.core.step(k / self.rate_hz, decision.estimate, dt)
             self.fault_step(k)
-            rotor_cmd, U = ((F.nan_like(out.rotor_cmd), F.nan_like(out.U)) if self.faults.nan
-                            else (out.rotor_cmd, out.U))
-            self.pub_rotor_cmd.publish(W.encode_rotors(
-                rotor_cmd, rotor_thrusts(rotor_cmd, self.core.model), stamp))
-            self.pub_control.publish(W.encode_control(U, stamp))
+            if self.faults.nan:
+                self.pub_rotor_cmd.publish(WN.rotors(stamp))
+                self.pub_control.publish(WN.control(stamp))
+            else:
+                self.pub_rotor_cmd.publish(W.encode_rotors(
+                    out.rotor_cmd, rotor_thrusts(out.rotor_cmd, self.core.model), stamp))
+                self.pub_control.publish(W.encode_control(out.U, stamp))
             self.pub_reference.publish(W.encode_odometry(out.reference, stamp))
             if self.clock_step is not None:
                 self.max_lag_steps = max(self.max_lag_steps, self.lag_steps(k))

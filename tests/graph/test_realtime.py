@@ -3,11 +3,12 @@ real DDS, every outcome read from the bag and score.json:
 
 - the default graph and configuration fly 30 s in realtime to the end, with the late and
   stale counts reported, and each acting node's stale count equal to the bag's;
-- a dead or stopped feedback observer (SIGKILL, SIGSTOP of the SMO at 6 s; the EKF, then its
-  fallback candidate 2 s later) is replaced within 10 steps of its last estimate by the
+- a dead or stopped feedback observer (SIGKILL, SIGSTOP of the SMO's process at 6 s in the
+  processes layout, or a silent or freeze fault injected into the SMO node in the composed
+  layout; the EKF, then its fallback candidate 2 s later) is replaced within 10 steps of its last estimate by the
   estimate topics' QoS deadline, the flight completes and tracks as well as flights without
   the fault;
-- a dead or stopped controller: the plant holds, then ends the flight (aborted) before the
+- a dead or stopped controller (the same four faults): the plant holds, then ends the flight (aborted) before the
   vehicle leaves its envelope;
 - a bounded CPU hog beside a realtime flight: the flight completes, the controller's
   parameter service answers within 1 s, the controller's lag stays bounded, the stale
@@ -33,9 +34,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graphutil import (HANG_WATCHDOG_S, graph_session, kept_up, leftover_pids,
-                       read_bag_rosbags, signal_mid_flight, start_flight, switch_events,
-                       tilt_of)
+from graphutil import (HANG_WATCHDOG_S, INJECTED_FAULTS, SIGNAL_FAULTS, fault_mid_flight,
+                       graph_session, kept_up, leftover_pids, read_bag_rosbags, start_flight,
+                       switch_events, tilt_of)
 
 from quad_bringup.evaluate.score import score_bag
 from quad_msgs_py import topics as T
@@ -43,6 +44,10 @@ from quad_msgs_py import topics as T
 pytestmark = pytest.mark.graph
 
 RATE = 200
+#: Each fault test: SIGKILL and SIGSTOP of the node's process (processes layout), the
+#: injected silent and freeze faults of the node (composed layout).
+FAULTS = [*SIGNAL_FAULTS, *INJECTED_FAULTS]
+
 T_FAULT = 6.0
 AFTER_FAULT_S = 20.0
 FAULT_FLIGHT_S = T_FAULT + AFTER_FAULT_S
@@ -151,12 +156,14 @@ def tracking_bound(values: list[float]) -> float:
     return max(max(values) + (max(values) - min(values)), SPREAD_FACTOR * max(values))
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP], ids=['SIGKILL', 'SIGSTOP'])
-def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, sig, no_fault_tracking):
+@pytest.mark.parametrize('fault', FAULTS)
+def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, fault, no_fault_tracking):
+    """SIGKILL, SIGSTOP of the SMO's process (processes layout); silent, freeze injected
+    into the SMO node (composed layout)."""
     out = tmp_path / 'run'
-    proc, err, graph, t_sig = signal_mid_flight(out, 'smo', T_FAULT, '--realtime', '--duration',
-                                                str(FAULT_FLIGHT_S), '--feedback', 'smo',
-                                                sig=sig, need_topics=False, must_reach=False)
+    proc, err, graph, t_sig = fault_mid_flight(out, 'smo', fault, T_FAULT, '--realtime',
+                                               '--duration', str(FAULT_FLIGHT_S),
+                                               '--feedback', 'smo')
     score = json.loads((out / 'score.json').read_text())
     msgs, _ = read_bag_rosbags(out / 'flight')
     # always: an orderly end, the stale counts, the dead SMO not feeding
@@ -169,7 +176,7 @@ def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, sig, no_fault
     if not kept_up(score):
         # an overloaded machine: the chain can differ (a live observer missing its own
         # deadline falls back too, CI saw ekf -> shlnn 0.5 s later), the flight can end early
-        print(f'\nrealtime {sig.name} of the SMO at {t_sig} s: the machine did not keep up '
+        print(f'\nrealtime {fault} of the SMO at {t_sig} s: the machine did not keep up '
               f'(fallbacks {found}, {latency} steps to the SMO\'s, {score["outcome"]}): the '
               'realtime bounds are not judged')
         return
@@ -180,7 +187,7 @@ def test_dead_feedback_observer_is_replaced_within_steps(tmp_path, sig, no_fault
     assert latency is not None and 0 < latency <= FALLBACK_WITHIN_STEPS, (found, latency)
     assert score['outcome'] == 'completed', score['events'][-5:]
     tracking = after_fault_tracking(out)
-    print(f'\nrealtime {sig.name} of the feedback SMO at {t_sig} s: fallback to {new}, '
+    print(f'\nrealtime {fault} of the feedback SMO at {t_sig} s: fallback to {new}, '
           f'{latency} steps of the plant\'s clock after its last estimate; tracking '
           f'{tracking:.3f} m (no-fault runs {no_fault_tracking})')
     if no_fault_tracking:
@@ -194,7 +201,7 @@ def test_dead_feedback_and_then_its_fallback_falls_back_again(tmp_path):
     order = [n for n in resolve()['controller']['fallback_order'] if n != 'ekf']
     out = tmp_path / 'run'
     proc, graph = start_flight(out, '--realtime', '--duration', '14', '--feedback', 'ekf',
-                               need_topics=False)
+                               '--layout', 'processes', need_topics=False)
     ended = lambda: proc.poll() is not None          # noqa: E731
     try:
         with graph_session(graph['domain_id']) as session:
@@ -231,22 +238,21 @@ def test_dead_feedback_and_then_its_fallback_falls_back_again(tmp_path):
     assert score['outcome'] == 'completed', score['events'][-5:]
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP], ids=['SIGKILL', 'SIGSTOP'])
-def test_dead_controller_the_plant_holds_then_stops_the_flight(tmp_path, sig):
+@pytest.mark.parametrize('fault', FAULTS)
+def test_dead_controller_the_plant_holds_then_stops_the_flight(tmp_path, fault):
     """docs/protocol.md "Realtime": the plant holds the last command for
     run.realtime.command_hold_limit_steps, then ends the flight `aborted`, before the held
     command loses the vehicle (in lockstep the same fault diverges: test_faults.py)."""
     from quad_bringup.config import resolve
     limit = resolve()['run']['realtime']['command_hold_limit_steps']
     out = tmp_path / 'run'
-    proc, err, graph, t_sig = signal_mid_flight(out, 'controller', 3.0, '--realtime',
-                                                '--duration', '12', '--observers', 'smo,ekf',
-                                                '--feedback', 'ekf', sig=sig, need_topics=False,
-                                                must_reach=False)
+    proc, err, graph, t_sig = fault_mid_flight(out, 'controller', fault, 3.0, '--realtime',
+                                               '--duration', '12', '--observers', 'smo,ekf',
+                                               '--feedback', 'ekf')
     score = json.loads((out / 'score.json').read_text())
     assert leftover_pids(out) == []
     if not kept_up(score) and (score['outcome'] == 'diverged' or t_sig is None):
-        print(f'\nrealtime {sig.name} of the controller at {t_sig} s: overloaded, '
+        print(f'\nrealtime {fault} of the controller at {t_sig} s: overloaded, '
               f'{score["outcome"]}: not judged')
         return
     assert t_sig is not None, 'a flight that kept up did not reach 3 s'
@@ -266,7 +272,7 @@ def test_dead_controller_the_plant_holds_then_stops_the_flight(tmp_path, sig):
     # inside the envelope (1.2 rad) when it stopped: measured 0.08 rad with this EKF feedback;
     # with SMO feedback (an agitated vehicle) 0.79-1.06 rad, on a loaded machine the most
     tilt = max(tilt_of(m) for _, m in msgs[T.TRUTH])
-    print(f'\nrealtime {sig.name} of the controller: held {last_truth - last_cmd} steps, '
+    print(f'\nrealtime {fault} of the controller: held {last_truth - last_cmd} steps, '
           f'then aborted; tilt at most {tilt:.3f} rad')
     assert tilt < 1.2
     assert leftover_pids(out) == []

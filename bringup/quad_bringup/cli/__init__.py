@@ -9,8 +9,8 @@ from ..config import ConfigError
 
 # The verbs, in the order `quad --help` lists them: each is the module cli/<verb>.py, with
 # add_parser(sub) (its subcommand, set_defaults(func=run)) and run(args) -> exit code.
-VERBS = ('fly', 'score', 'config', 'plot', 'replay', 'switch', 'set', 'observer', 'sweep', 'study',
-         'tune', 'train', 'bench')
+VERBS = ('fly', 'score', 'config', 'plot', 'replay', 'switch', 'set', 'observer', 'fault',
+         'sweep', 'study', 'tune', 'train', 'bench')
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -106,3 +106,24 @@ def ask_graph(graph: dict, node_name: str, parameter: str, value: str, then=None
         if not result.successful:
             raise RemoteError(f'refused: {result.reason}')
         return then(session) if then is not None else None
+
+
+def listen_events(session, node: str, kind: str) -> list[dict]:
+    """The `kind` events (quad_msgs_py.diagnostics.parse_event's dicts) that `node` reports on
+    /diagnostics from now on, appended as the session spins."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from quad_msgs_py import diagnostics as D
+    from quad_msgs_py import topics as T
+    from quad_msgs_py.qos import qos_for
+    events: list = []
+
+    def on_diagnostics(msg):
+        for status in msg.status:
+            event = D.parse_event(status)
+            if event and event['node'] == node and event['kind'] == kind:
+                events.append(event)
+
+    session.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, on_diagnostics,
+                                     qos_for(T.DIAGNOSTICS))
+    return events

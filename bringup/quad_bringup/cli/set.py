@@ -12,7 +12,7 @@ from __future__ import annotations
 import difflib
 import sys
 
-from .common import live_graph
+from .common import listen_events, live_graph
 
 REPORT_TIMEOUT_S = 5.0
 
@@ -56,7 +56,7 @@ def run(args) -> int:
     try:
         with GraphSession(graph['domain_id'], graph.get('run_id', 'cli'), 'quad_set') as session:
             session.parameter_client(node)              # discovered early (session.py)
-            reports = _listen_param_events(session, node)
+            reports = listen_events(session, node, 'param')
             descriptor = session.describe_parameter(node, key)
             kind = parameter_kind_of_type(descriptor.type)
             if kind is None:
@@ -79,35 +79,24 @@ def run(args) -> int:
             if not result.successful:
                 print(f'quad set: refused: {result.reason}', file=sys.stderr)
                 return 1
-            session.spin_until(lambda: bool(reports), REPORT_TIMEOUT_S)
+            session.spin_until(lambda: bool(_param_steps(reports)), REPORT_TIMEOUT_S)
     except RemoteError as exc:
         print(f'quad set: {exc}', file=sys.stderr)
         return 1
-    when = (f'from step {reports[0][0]} (t = {reports[0][1]:.3f} s)' if reports else
+    steps = _param_steps(reports)
+    when = (f'from step {steps[0][0]} (t = {steps[0][1]:.3f} s)' if steps else
             'from its next step')
     print(f'quad set: {node}.{key} = {value!r} {when}')
     return 0
 
 
-def _listen_param_events(session, node: str) -> list:
-    """(step, t) of the `param` events `node` reports on /diagnostics from now on."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from quad_msgs_py import diagnostics as D
-    from quad_msgs_py import topics as T
+def _param_steps(events: list) -> list:
+    """(step, t) of the `param` events heard (listen_events)."""
     from quad_msgs_py.parameters import parse_param_detail
-    from quad_msgs_py.qos import qos_for
-    reports: list = []
-
-    def on_diagnostics(msg):
-        for status in msg.status:
-            event = D.parse_event(status)
-            if event and event['node'] == node and event['kind'] == 'param':
-                try:
-                    reports.append((parse_param_detail(event['detail'])[0], event['t']))
-                except ValueError:
-                    pass
-
-    session.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, on_diagnostics,
-                                     qos_for(T.DIAGNOSTICS))
-    return reports
+    out = []
+    for event in events:
+        try:
+            out.append((parse_param_detail(event['detail'])[0], event['t']))
+        except ValueError:
+            pass
+    return out

@@ -16,7 +16,7 @@ bag is complete, the run is over), or on SIGINT/SIGTERM. At the end the nodes' l
 its bag, last.
 
 A CallbackWatch (quad_msgs_py.callbacks) names a callback that holds the container's thread
-for more than run.timeout_s in the process log (`BLOCKED {"node", "callback", "held_s"}`),
+for more than BLOCKED_REPORT_S in the process log (`BLOCKED {"node", "callback", "held_s"}`),
 which the launcher quotes when its hang watchdog fires.
 """
 from __future__ import annotations
@@ -27,6 +27,11 @@ import copy
 from quad_msgs_py import callbacks
 from quad_msgs_py.graph import CONTROLLER, PLANT, RECORDER, is_replay
 from quad_msgs_py.quadnode import load_run_config, spin_nodes
+
+
+#: A callback holding the container's thread longer than this is named in its log (every
+#: node of the process waits meanwhile; the plant's lockstep timeout is run.timeout_s, 2 s).
+BLOCKED_REPORT_S = 1.0
 
 
 def node_factory(name: str, config: dict, args):
@@ -76,7 +81,7 @@ def main(argv=None):
     if not names or len(set(names)) != len(names):
         raise SystemExit(f'container_node: --nodes {args.nodes!r}: give each node once')
     factories = [(name, node_factory(name, config, args)) for name in names]
-    watch = callbacks.CallbackWatch(report_after_s=float(config['run']['timeout_s']))
+    watch = callbacks.CallbackWatch(report_after_s=BLOCKED_REPORT_S)
     callbacks.ACTIVE = watch.start()
     try:
         spin_nodes(factories, ros_args,

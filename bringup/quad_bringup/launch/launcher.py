@@ -275,8 +275,12 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True,
             if state['end'] is not None and end_wall is None:
                 end_wall = now
                 live.flying = False
-            if not host[RECORDER].alive():
-                break                                   # bag finished (or recorder died)
+            if not host[RECORDER].alive():              # bag finished (or recorder died)
+                code = host[RECORDER].popen.returncode
+                if code != 0 and len(host[RECORDER].nodes) > 1:
+                    reason = f'{host[RECORDER].name} exited with code {code}' + \
+                        _process_of(host[RECORDER])
+                break
             if stop_requested:
                 reason = f'stopped by signal {signal.Signals(stop_requested[0]).name}'
                 break
@@ -356,10 +360,10 @@ def introspect(node, cfg: dict) -> dict:
 
 
 def _process_of(process) -> str:
-    """' (in process NAME with NODES)' for a node in a container, else ''."""
+    """' (process NAME: NODES)' for a container, else ''."""
     if len(process.nodes) == 1:
         return ''
-    return f' (in process {process.name} with {", ".join(process.nodes)})'
+    return f' (process {process.name}: {", ".join(process.nodes)})'
 
 
 def blocked_callbacks(processes) -> str:
