@@ -115,9 +115,13 @@ def test_start_a_user_class_and_stop_a_builtin_mid_flight(tmp_path):
         worst = max(worst, float(np.max(np.abs(x - recorded[stamp(k)]))))
     assert worst < 1e-9, worst
 
-    # Processes: the started one was the launcher's child, listed in graph.json; none left
+    # Processes: the started one was the launcher's child, listed in graph.json, in a process
+    # of its own (the default layout composes the others: the stopped shlnn left the
+    # container, which flew on); none left
     final = json.loads((out / 'graph.json').read_text())
     assert 'lowpass' in final['nodes'] and not final['live']
+    assert final['nodes']['lowpass']['process'] == 'lowpass'
+    assert final['nodes']['shlnn']['process'] == final['nodes']['smo']['process'] == 'container'
     assert not pid_alive(final['nodes']['shlnn']['pid'])
     assert leftover_pids(out) == []
 

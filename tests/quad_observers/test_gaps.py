@@ -263,6 +263,7 @@ class Holding:
 def realtime_node(core, rate_hz=200.0):
     """An object with ObserverNode's (and QuadNode's) realtime methods and the state they
     use, as ObserverNode.__init__ builds it in realtime, with recording publishers."""
+    from quad_msgs_py.faults import FaultState
     from quad_msgs_py.quadnode import QuadNode
     from quad_observers.node import ObserverNode
 
@@ -277,6 +278,7 @@ def realtime_node(core, rate_hz=200.0):
         publish = ObserverNode.publish
         on_joined = ObserverNode.on_joined
         health_due = QuadNode.health_due
+        fault_step = QuadNode.fault_step
 
         def event(self, kind, detail, stamp_ns=None):
             self.events.append((kind, detail, stamp_ns))
@@ -297,6 +299,7 @@ def realtime_node(core, rate_hz=200.0):
     node.next_step = None
     node.last_y = node.last_u = None
     node._last_stamp_ns = 0
+    node.faults = FaultState([], rate_hz)               # (none injected)
     node.events, node.healths, node.estimates = [], [], []
     node.pub_estimate = types.SimpleNamespace(publish=node.estimates.append)
     return node
