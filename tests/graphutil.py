@@ -160,6 +160,18 @@ SIGNAL_FAULTS = {'SIGKILL': signal.SIGKILL, 'SIGSTOP': signal.SIGSTOP}
 INJECTED_FAULTS = ('silent', 'freeze')
 
 
+def finish(proc, timeout: float = HANG_WATCHDOG_S) -> str:
+    """Wait for a `quad fly` started by start_flight; its stderr. Killed if it outlives
+    `timeout` (subprocess.TimeoutExpired: a hang)."""
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return err
+
+
 def fault_mid_flight(out: Path, node: str, fault: str, at_s: float, *fly_args,
                      timeout: float = HANG_WATCHDOG_S, need_topics: bool = False):
     """`quad fly *fly_args` with `fault` of `node` at sim time `at_s`: SIGKILL or SIGSTOP
@@ -172,12 +184,7 @@ def fault_mid_flight(out: Path, node: str, fault: str, at_s: float, *fly_args,
     spec = f'run.faults=[{{node: {node}, at_s: {at_s}, kind: {fault}}}]'
     proc, graph = start_flight(out, *with_layout(fly_args, 'composed'), '--set', spec,
                                need_topics=need_topics)
-    try:
-        _, err = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    err = finish(proc, timeout)
     score = json.loads((Path(out) / 'score.json').read_text())
     began = [e['t'] for e in score['events']
              if e['kind'] == 'fault' and e['detail'].startswith(f'{node} {fault}')]

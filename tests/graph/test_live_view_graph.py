@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from foxglove_client import Collector, FoxgloveClient, free_port, layout_topics
-from graphutil import HANG_WATCHDOG_S, fly, leftover_pids, read_bag_rosbags, start_flight
+from graphutil import HANG_WATCHDOG_S, finish, fly, leftover_pids, read_bag_rosbags, start_flight
 
 from quad_msgs_py import topics as T
 
@@ -58,16 +58,6 @@ def fly_viewed(out: Path, port: int):
         proc.wait()
         raise
     return proc, client
-
-
-def finish(proc, timeout=HANG_WATCHDOG_S) -> str:
-    try:
-        _, err = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    return err
 
 
 def test_a_client_connected_from_the_start_sees_the_flight_as_the_bag_holds_it(tmp_path, plain):

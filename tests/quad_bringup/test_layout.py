@@ -42,3 +42,33 @@ def test_the_configuration_refuses_a_bad_layout_or_fault():
         resolve(None, ['run.layout=plant,kalman'])
     with pytest.raises(ConfigError, match='run.faults'):
         resolve(None, ['run.faults=[{node: plant, at_s: 1, kind: melt}]'])
+
+
+@pytest.mark.parametrize('args, words', [(['recorder', 'nan'], 'publishes none'),
+                                         (['smo', 'explode'], "unknown fault kind 'explode'"),
+                                         (['smo', 'silent', '--for', '1'], 'only a stall')])
+def test_quad_fault_refuses_a_malformed_request_before_it_looks_for_a_run(args, words, capsys):
+    from quad_bringup.cli import main
+    assert main(['fault', *args, '--run', '/nonexistent']) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_blocked_callbacks_quotes_a_container_log(tmp_path):
+    """The launcher's hang-watchdog reason names the callback holding a container."""
+    import subprocess
+    import sys
+    from quad_bringup.launch.launcher import blocked_callbacks
+    from quad_bringup.launch.processes import NodeProcess
+    log = tmp_path / 'container.log'
+    log.write_text('[INFO] ...\nBLOCKED {"node": "smo", "callback": "on_measurement '
+                   '(/quad/measurement)", "held_s": 61.2}\n')
+    alive = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+    try:
+        container = NodeProcess('container', [], alive, log, ('recorder', 'smo', 'plant'))
+        alone = NodeProcess('ekf', [], alive, log)
+        reason = blocked_callbacks([container, alone])
+    finally:
+        alive.kill()
+        alive.wait()
+    assert reason == ("; smo's callback on_measurement (/quad/measurement) holds process "
+                      "container (recorder, smo, plant): 61.2 s when last reported")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import sys
 from pathlib import Path
 
 from ..config import ConfigError, resolve
@@ -94,6 +95,22 @@ def live_graph(run_dir) -> dict:
     if not graph.get('live'):
         raise RemoteError(f'the run in {folder} is not live')
     return graph
+
+
+def graph_with_node(run_dir, node: str, verb: str) -> tuple[dict | None, int]:
+    """(the live graph.json, 0) when it has `node`, else (None, exit code) after saying why
+    on stderr as `quad VERB: ...`: 1 no live run, 2 no such node."""
+    from ..launch.session import RemoteError
+    try:
+        graph = live_graph(run_dir)
+    except RemoteError as exc:
+        print(f'quad {verb}: {exc}', file=sys.stderr)
+        return None, 1
+    if node not in graph.get('nodes', {}):
+        print(f'quad {verb}: no node {node!r} in the run (nodes: '
+              f'{", ".join(sorted(graph.get("nodes", {})))})', file=sys.stderr)
+        return None, 2
+    return graph, 0
 
 
 def ask_graph(graph: dict, node_name: str, parameter: str, value: str, then=None):

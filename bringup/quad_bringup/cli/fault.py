@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import listen_events, live_graph
+from .common import graph_with_node, listen_events
 
 REPORT_TIMEOUT_S = 5.0
 
@@ -41,15 +41,9 @@ def run(args) -> int:
     except F.FaultError as exc:
         print(f'quad fault: {exc}', file=sys.stderr)
         return 2
-    try:
-        graph = live_graph(args.run)
-    except RemoteError as exc:
-        print(f'quad fault: {exc}', file=sys.stderr)
-        return 1
-    if args.node not in graph.get('nodes', {}):
-        print(f'quad fault: no node {args.node!r} in the run (nodes: '
-              f'{", ".join(sorted(graph.get("nodes", {})))})', file=sys.stderr)
-        return 2
+    graph, code = graph_with_node(args.run, args.node, 'fault')
+    if graph is None:
+        return code
     try:
         with GraphSession(graph['domain_id'], graph.get('run_id', 'cli'), 'quad_fault') as session:
             session.parameter_client(args.node)          # discovered early (session.py)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import difflib
 import sys
 
-from .common import listen_events, live_graph
+from .common import graph_with_node, listen_events
 
 REPORT_TIMEOUT_S = 5.0
 
@@ -44,15 +44,9 @@ def run(args) -> int:
     except ValueError as exc:
         print(f'quad set: {exc}', file=sys.stderr)
         return 2
-    try:
-        graph = live_graph(args.run)
-    except RemoteError as exc:
-        print(f'quad set: {exc}', file=sys.stderr)
-        return 1
-    if node not in graph.get('nodes', {}):
-        print(f'quad set: no node {node!r} in the run (nodes: '
-              f'{", ".join(sorted(graph.get("nodes", {})))})', file=sys.stderr)
-        return 2
+    graph, code = graph_with_node(args.run, node, 'set')
+    if graph is None:
+        return code
     try:
         with GraphSession(graph['domain_id'], graph.get('run_id', 'cli'), 'quad_set') as session:
             session.parameter_client(node)              # discovered early (session.py)
