@@ -473,8 +473,9 @@ def spin_nodes(factories, argv=None, exit_with=()):
             executor.spin_once(timeout_sec=0.05)
             for node in [n for n in nodes if n.finished]:
                 nodes.remove(node)
+                name = node.get_name()
                 _last_words(node, executor)
-                if node.get_name() in exit_with:
+                if name in exit_with:
                     stop.append('exit_with')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

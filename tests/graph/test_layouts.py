@@ -30,14 +30,16 @@ def stamp_step(m) -> int:
 
 
 def test_every_layout_flies_the_same_numbers(tmp_path):
-    """Lockstep: score.json byte for byte the same in every layout; graph.json says which
-    node ran in which process; nothing is left running."""
+    """Lockstep: score.json byte for byte the same in every layout; the recorder (in a
+    container or not) closes its bag itself; graph.json
+    says which node ran in which process; nothing is left running."""
     texts = {}
     for layout, groups in LAYOUTS.items():
         out = tmp_path / layout.replace(',', '_').replace(';', '-')
         run = fly(out, *FLIGHT, '--layout', layout)
         assert run['score']['outcome'] == 'completed', run['proc'].stderr[-2000:]
         texts[layout] = (out / 'score.json').read_bytes()
+        assert not (out / 'flight.raw').exists()          # the recorder closed its own bag
         graph = json.loads((out / 'graph.json').read_text())
         assert sorted(p['nodes'] for p in graph['processes'].values()) == sorted(groups)
         for name, process in graph['processes'].items():
