@@ -13,6 +13,7 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 
 from . import callbacks
 from . import diagnostics as D
@@ -83,13 +84,16 @@ class QuadNode(Node):
         return pub
 
     def _guarded(self, callback, what: str):
-        """The callback as the executor calls it: nothing while the node is frozen (a
-        `freeze` fault), and told to the container's CallbackWatch when there is one."""
+        """The callback as the executor calls it: nothing once the node has finished (it is
+        destroyed after the executor's batch) or while it is frozen (a `freeze` fault), and
+        told to the container's CallbackWatch when there is one."""
         faults = self.faults
         label = f'{getattr(callback, "__name__", "callback")} ({what})'
 
+        node = self
+
         def guarded(*args):
-            if faults.frozen:
+            if faults.frozen or node.finished:
                 return None
             return callback(*args)
         guarded.__name__ = label
@@ -451,8 +455,8 @@ def spin_nodes(factories, argv=None, exit_with=()):
     `exit_with` has, or until SIGINT/SIGTERM; clean up always. The nodes' last words
     (on_shutdown) run in reverse start order, so producers stop before the recorder.
 
-    The signals only set a flag the loop checks between callbacks, so a callback is never
-    interrupted half-way (and the node's on_shutdown, e.g. the recorder closing its bag, runs
+    The signals only set a flag the loop checks between batches of callbacks (every 50 ms),
+    so a callback is never interrupted half-way (and the node's on_shutdown, e.g. the recorder closing its bag, runs
     on a consistent state)."""
     import signal
 
@@ -469,8 +473,13 @@ def spin_nodes(factories, argv=None, exit_with=()):
             node = factory()
             nodes.append(node)
             executor.add_node(node)
+        never = Future()
         while rclpy.ok() and nodes and not stop:
-            executor.spin_once(timeout_sec=0.05)
+            # 50 ms of callbacks per call, not one: the loop's own Python (rclpy.ok, the
+            # finished check) once per batch (measured: about a fifth less CPU per step for
+            # the SMO graph composed); a node that finished mid-batch takes no more callbacks
+            # (QuadNode._guarded) and is destroyed after the batch
+            executor.spin_until_future_complete(never, timeout_sec=0.05)
             for node in [n for n in nodes if n.finished]:
                 nodes.remove(node)
                 name = node.get_name()
