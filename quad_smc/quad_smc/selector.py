@@ -116,8 +116,13 @@ class FeedbackSelector:
 
     def offer(self, name: str, k: int, stamp: int, payload) -> bool | Event:
         """An estimate of step k arrived: True if held (then decide()), False if not needed,
-        an Event (to report) if refused."""
+        an Event (to report) if refused. A late estimate (of a step already computed) is not
+        needed, but its observer is publishing: it counts for the switch and fallback checks
+        (latest_step, latest_wall), whichever node's callback came first in the executor."""
         if k < self.next_step:
+            if name in self.observers and k > self.latest_step[name]:
+                self.latest_step[name] = k
+                self.latest_wall[name] = self.clock()
             # a second estimate for a step computed with it (an older step of an observer
             # switched to later was simply not needed)
             if name == self.feedback and k >= self.feedback_since:

@@ -88,6 +88,21 @@ def test_a_switch_request_is_validated(clock):
     assert sel.request('ekf') is None and sel.requested == ('ekf', 1, 0)
 
 
+def test_an_estimate_that_comes_after_its_step_was_computed_still_shows_it_publishing(clock):
+    """Whichever callback an executor runs first (one container runs every node's in turn),
+    an observer whose estimate of step k comes after the controller computed k is
+    publishing: a switch to it is accepted, and it is not mistaken for silent."""
+    sel = make(clock)
+    computed(sel, 0, 'mlnn')
+    assert offer(sel, 'ekf', 0) is False                 # not needed: step 0 is computed
+    assert sel.refusal('ekf') is None
+    clock.now += 2.5
+    assert sel.refusal('ekf').startswith('ekf is not publishing (its latest estimate, for '
+                                         'step 0, came 2.5 s ago')
+    offer(sel, 'ekf', -1)                                # older than its latest: no news
+    assert sel.refusal('ekf') is not None
+
+
 def test_a_switch_takes_effect_at_the_step_boundary_and_the_later_request_wins(clock):
     sel = make(clock)
     for name in ('mlnn', 'ekf', 'smo'):
