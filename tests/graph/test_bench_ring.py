@@ -1,6 +1,7 @@
-"""The bare lockstep ring of `quad bench` (quad_bringup.evaluate.ring): its processes run
-the graph's per-step publishes and takes to the last step and count them as the graph plan
-says. Never asserts speed (tests never do)."""
+"""The bare lockstep ring of `quad bench` (quad_bringup.evaluate.ring): its nodes run the
+graph's per-step publishes and takes to the last step and count them as the graph plan says,
+in every process layout (one process per node, all composed in one, groups). Never asserts
+speed (tests never do)."""
 from __future__ import annotations
 
 import pytest
@@ -34,10 +35,11 @@ def test_count_table_follows_the_graph_plan():
     assert ring.ring_plan(['smo'], 'smo')['plant']['pub'][0] == T.MEASUREMENT
 
 
-@pytest.mark.parametrize('observers', [['smo'], ['mlnn', 'shlnn', 'ekf', 'smo']],
-                         ids=['smo', 'default'])
-def test_ring_runs_and_counts(observers):
-    result = ring.run_ring(observers, observers[0], n_steps=STEPS, warmup=50, timeout_s=180)
+DEFAULT = ['mlnn', 'shlnn', 'ekf', 'smo']
+
+
+def check_counts(result, observers):
+    """Every node did every step, and its publishes and takes are the plan's."""
     plan = ring.ring_plan(observers, observers[0])
     assert set(result.nodes) == set(plan)
     assert result.timed_steps == STEPS - 1 - 50
@@ -57,4 +59,46 @@ def test_ring_runs_and_counts(observers):
     for name in plan:
         assert measured[name]['publishes'] == pytest.approx(expected[name]['publishes'])
         assert measured[name]['takes'] == pytest.approx(expected[name]['takes'])
+    # CPU is reported per process, for every process
+    assert set(result.cpu_ms_per_step_by_process()) == set(result.processes)
+    assert result.cpu_ms_per_step_total() == pytest.approx(
+        sum(result.cpu_ms_per_step_by_process().values()))
     assert 'plant' in ring.format_counts(observers, observers[0], result)
+
+
+def groups(result) -> list[list[str]]:
+    """The processes' node sets, order-free."""
+    assert sorted(n for g in result.processes.values() for n in g) == sorted(result.nodes)
+    return sorted(sorted(g) for g in result.processes.values())
+
+
+@pytest.mark.parametrize('layout', ['processes', 'composed'])
+@pytest.mark.parametrize('observers', [['smo'], DEFAULT], ids=['smo', 'default'])
+def test_ring_runs_and_counts(observers, layout):
+    result = ring.run_ring(observers, observers[0], n_steps=STEPS, warmup=50, timeout_s=180,
+                           layout=layout)
+    check_counts(result, observers)
+    plan = ring.ring_plan(observers, observers[0])
+    if layout == 'processes':
+        assert result.processes == {name: [name] for name in plan}
+    else:
+        assert groups(result) == [sorted(plan)]
+
+
+def test_ring_in_groups_counts_and_maps_the_processes():
+    """Named groups share a process; a node no group names (ekf, smo) gets its own."""
+    result = ring.run_ring(DEFAULT, 'mlnn', n_steps=STEPS, warmup=50, timeout_s=180,
+                           layout='plant,controller;mlnn,shlnn;recorder')
+    check_counts(result, DEFAULT)
+    assert groups(result) == sorted([['controller', 'plant'], ['mlnn', 'shlnn'], ['recorder'],
+                                     ['ekf'], ['smo']])
+    assert result.processes['recorder'] == ['recorder']
+    mixed = ring.mixed_layout(DEFAULT)
+    assert mixed == 'plant,controller,recorder;mlnn,shlnn,ekf,smo'
+
+
+@pytest.mark.parametrize('layout, named', [('plant,nobody;recorder', 'nobody'),
+                                           ('plant,smo;smo', 'smo'), ('', 'layout')])
+def test_a_bad_layout_is_refused(layout, named):
+    with pytest.raises(ValueError, match=named):
+        ring.run_ring(['smo'], 'smo', n_steps=STEPS, warmup=50, layout=layout)

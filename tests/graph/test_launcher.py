@@ -168,12 +168,20 @@ def test_bench_reports_every_ratio():
     assert goals and all(isinstance(v, bool) for v in goals.values())
     scalars = {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf', 'graph_default_rtf'}
     tables = {'inprocess', 'numerics_us_per_step', 'ring_rtf', 'counts_per_step',
-              'graph_over_ring', 'quad_fly', 'realtime', 'live_view_us_per_step'}
+              'graph_over_ring', 'graph_layouts', 'quad_fly', 'quad_fly_marginal', 'realtime',
+              'live_view_us_per_step'}
     live_view = summary['live_view_us_per_step']
     assert live_view['base_wall_us'] > 0 and live_view['no_client_wall_us'] > 0
     assert set(summary) == scalars | tables
     assert all(summary[k] > 0 for k in scalars)
     assert all(v > 0 for v in summary['ring_rtf'].values())
+    # every graph in every layout beside its ring in that layout (issue 22)
+    for table in ('graph_layouts', 'graph_over_ring'):
+        assert {label: set(by) for label, by in summary[table].items()} == {
+            'smo': {'processes', 'composed', 'mixed'},
+            'default': {'processes', 'composed', 'mixed'}}, summary[table]
+        assert all(v > 0 for by in summary[table].values() for v in by.values())
+    assert set(summary['quad_fly_marginal']) == {'smo', 'default'}
     assert all(v > 0 for v in summary['numerics_us_per_step'].values())
     assert proc.stdout.count('observer core cost') == 4
     assert proc.stdout.count('added observer node') == 2

@@ -10,12 +10,14 @@ engines on 1 and 2 Dask workers (LocalCluster on 127.0.0.1), and the fault laten
 wall time from a SIGKILL of the feedback observer to the controller's fallback and to the
 plant's lockstep timeout, against their configured timeouts (`quad bench --faults` alone).
 Issue 12 adds the floors beside each measurement, measured in the same invocation: the bare
-lockstep ring (quad_bringup.evaluate.ring: the graph's processes doing only the graph's
+lockstep ring (quad_bringup.evaluate.ring: the graph's nodes doing only the graph's
 publishes and takes per step, empty payloads) for the SMO graph and the default
-four-observer graph, with the count table; the graph's lockstep real-time factor for both
-as a fraction of its ring; the in-process engine with and without a bag (SMO alone, all
-four observers); the whole `quad fly` (scoring and plots) against real time; a realtime
-flight's late commands; the plant's and the controller's step costs beside the observers';
+four-observer graph, with the count table, in three process layouts (issue 22: one process
+per node, all composed in one, a mixed one; quad_bringup.evaluate.bench_ring); the graph's
+lockstep real-time factor for both in the same three layouts, each against the ring in its
+layout, with each process's CPU per step (quad_bringup.evaluate.bench_graph); the in-process engine with and without a bag (SMO
+alone, all four observers); the whole `quad fly` (scoring and plots) against real time; a
+realtime flight's late commands; the plant's and the controller's step costs beside the observers';
 and each goal of the issue next to its measurement ("met" / "not met"). `--only` picks
 sections (SECTIONS). `live_view`: the CPU per step `quad fly --foxglove` adds to the
 recorder (live_view_costs, docs/live-view.md).
@@ -109,26 +111,6 @@ def inprocess_rtf(cfg: dict) -> float:
     return cfg['run']['duration_s'] / (time.perf_counter() - t0)
 
 
-def graph_run(cfg: dict):
-    from ..launch.launcher import launch
-    with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
-        result = launch(cfg, Path(tmp) / 'run', show_progress=False, score=False)
-    if result.outcome != 'completed':
-        raise RuntimeError(f'bench flight {result.outcome}: {result.reason}')
-    return result
-
-
-def with_extra_observers(cfg: dict, n: int) -> dict:
-    """n more SMO instances as user-class observers (smo_2, smo_3, ...)."""
-    cfg = copy.deepcopy(cfg)
-    for i in range(2, 2 + n):
-        name = f'smo_{i}'
-        cfg['run']['observers'].append(name)
-        cfg['run']['observer_classes'][name] = 'quad_observers.smo:SlidingModeObserver'
-        cfg[name] = copy.deepcopy(cfg['smo'])
-    return cfg
-
-
 def observer_costs(cfg: dict, seconds: float) -> dict:
     """Microseconds per update of each built-in observer core, replayed on one recorded
     in-process flight (the numerics alone, no messages)."""
@@ -210,7 +192,8 @@ def fault_latency(mode: str, kill_at_s: float = 3.0) -> dict:
     with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
         out = Path(tmp) / 'run'
         argv = [sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet', '--out', str(out),
-                '--duration', str(kill_at_s + 8.0), '--observers', 'smo,ekf', '--feedback', 'smo']
+                '--duration', str(kill_at_s + 8.0), '--observers', 'smo,ekf', '--feedback', 'smo',
+                '--layout', 'processes']            # a signal to one node: its own process
         if mode == 'realtime':
             argv.append('--realtime')
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
@@ -352,9 +335,9 @@ def inprocess_bag_rtf(cfg: dict) -> float:
         return cfg['run']['duration_s'] / (time.perf_counter() - t0)
 
 
-def _fly_argv(out: Path, duration_s: float, realtime: bool = False) -> list:
+def _fly_argv(out: Path, duration_s: float, realtime: bool = False, extra=()) -> list:
     argv = [sys.executable, '-m', 'quad_bringup.cli', 'fly', '--quiet', '--out', str(out),
-            '--duration', str(duration_s)]
+            '--duration', str(duration_s), *extra]
     return argv + (['--realtime'] if realtime else [])
 
 
@@ -365,7 +348,7 @@ def _parse_flight_line(stderr: str) -> tuple[float | None, float | None]:
     return (float(m.group(1)), float(m.group(2))) if m else (None, None)
 
 
-def quad_fly_timing(duration_s: float) -> dict:
+def quad_fly_timing(duration_s: float, extra=()) -> dict:
     """The whole `quad fly` of the default graph (a new process: imports, start-up, the
     flight, scoring, plots, the table), wall seconds from spawn to exit; start-up = spawn
     to the launcher writing the flight's DDS graph (at the recorder's first progress, the
@@ -375,7 +358,7 @@ def quad_fly_timing(duration_s: float) -> dict:
         out = Path(tmp) / 'run'
         err = open(Path(tmp) / 'stderr.txt', 'w+')
         t0 = time.monotonic()
-        proc = subprocess.Popen(_fly_argv(out, duration_s), stdout=subprocess.DEVNULL,
+        proc = subprocess.Popen(_fly_argv(out, duration_s, extra=extra), stdout=subprocess.DEVNULL,
                                 stderr=err, env=dict(os.environ,
                                                      ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
         try:
@@ -672,80 +655,19 @@ def main(args) -> int:
                           micros <= 30))
         summary['observer_us_per_update'] = costs
         summary['numerics_us_per_step'] = numerics
-    ring_rtf = {}
     if 'ring' in only:
-        from . import ring
-        n_ring = 1000 if quick else 4000
-        window = int(cfg['run']['recorder_window_steps'])
-        counts = {}
-        for label, observers in (('smo', ['smo']), ('default', DEFAULT_OBSERVERS)):
-            result = ring.run_ring(observers, observers[0] if label == 'smo' else
-                                   default_cfg['controller']['feedback'], n_steps=n_ring,
-                                   warmup=min(200, n_ring // 5), window=window, rate_hz=rate)
-            ring_rtf[label] = result.real_time_factor
-            table = ring.count_table(observers, observers[0])
-            counts[label] = {'plan': table, 'measured': result.counts()}
-            tot = table['total']
-            rows.append((f'ring floor real-time factor, {label} graph ({", ".join(observers)})',
-                         result.real_time_factor,
-                         f'{result.steps_per_s:.0f} steps/s over {result.timed_steps} steps; '
-                         f'{tot["publishes"]:.1f} publishes, {tot["takes"]:.1f} takes per step'
-                         + (f'; {result.steps_per_s / pp:.2f} steps per ping-pong round trip'
-                            if pp else '')))
-            for name, ms in result.cpu_ms_per_step().items():
-                rows.append((f'  ring CPU ms per step: {name}', ms, None))
-            print(f'count table, {label} graph (per step; the recorder progress every '
-                  f'{ring.PROGRESS_EVERY_STEPS} steps = 0.1):', file=sys.stderr)
-            print(ring.format_counts(observers, observers[0], result), file=sys.stderr)
-        summary['ring_rtf'] = ring_rtf
-        summary['counts_per_step'] = {label: {n: r for n, r in c['plan'].items()}
-                                      for label, c in counts.items()}
+        from .bench_ring import ring_section
+        ring_section(
+            rows, goals, summary,
+            [('smo', ['smo'], 'smo'),
+             ('default', DEFAULT_OBSERVERS, default_cfg['controller']['feedback'])],
+            n_steps=1000 if quick else 4000, rate=rate,
+            window=int(cfg['run']['recorder_window_steps']), ping_pong=pp)
     if 'graph' in only:
-        run = graph_run(cfg)
-        base = run.real_time_factor
-        steps_per_s = base * rate
-        parts = []
-        if ip:
-            parts.append(f'{base / ip:.3f} of in-process')
-        if pp:
-            parts.append(f'{steps_per_s / pp:.3f} steps per ping-pong round trip')
-        if 'smo' in ring_rtf:
-            parts.insert(0, f'{base / ring_rtf["smo"]:.2f} x of the ring floor')
-        rows.append(('graph lockstep real-time factor (plant, controller, smo, recorder)', base,
-                     '; '.join(parts) or None))
-        default_run = graph_run(default_cfg)
-        dflt = default_run.real_time_factor
-        rows.append(('graph lockstep real-time factor, default graph (mlnn, shlnn, ekf, smo)',
-                     dflt, (f'{dflt / ring_rtf["default"]:.2f} x of the ring floor; '
-                            if 'default' in ring_rtf else '') + f'{dflt / base:.2f} x the smo graph'))
-        goals.append(('graph lockstep, smo graph', f'{base:.2f} x real time', '>= 10 x',
-                      base >= 10))
-        goals.append(('graph lockstep, default graph', f'{dflt:.2f} x real time', '>= 5 x',
-                      dflt >= 5))
-        for label, rtf in (('smo', base), ('default', dflt)):
-            if label in ring_rtf:
-                slow = ring_rtf[label] / rtf
-                goals.append((f'graph within 2x of the ring per step, {label}',
-                              f'{slow:.2f} x the ring per step', '<= 2 x', slow <= 2))
-        for n in (1, 2):
-            rtf = graph_run(with_extra_observers(cfg, n)).real_time_factor
-            per_obs_ms = (1 / (rtf * rate) - 1 / steps_per_s) * 1e3 / n
-            rows.append((f'graph real-time factor with {n} added observer node(s)', rtf,
-                         f'{rtf / base:.3f} of the base graph; {per_obs_ms:.3f} ms per step per added observer'))
-        # Where the time goes: each process's CPU time per step of the base graph run (the
-        # launcher includes its start-up imports); wall per step is what lockstep pays.
-        for label, r in (('smo graph', run), ('default graph', default_run)):
-            n_steps = duration * rate
-            wall_ms = r.wall_s / n_steps * 1e3
-            for name, cpu in sorted(r.cpu_s.items(), key=lambda kv: -kv[1]):
-                rows.append((f'  {label}: CPU ms per step: {name}', cpu / n_steps * 1e3,
-                             f'{cpu / r.wall_s:.0%} of one core'))
-            rows.append((f'  {label}: wall ms per step (lockstep)', wall_ms,
-                         f'{sum(r.cpu_s.values()) / n_steps * 1e3 / wall_ms:.2f} cores busy on average'))
-        summary['graph_rtf'] = base
-        summary['graph_default_rtf'] = dflt
-        summary['graph_over_ring'] = {label: rtf / ring_rtf[label] for label, rtf in
-                                      (('smo', base), ('default', dflt)) if label in ring_rtf}
+        from .bench_graph import graph_section
+        graph_section(rows, goals, summary, [('smo', cfg), ('default', default_cfg)],
+                      ring_rtf=summary.get('ring_rtf', {}), duration=duration, rate=rate,
+                      inprocess_rtf=ip, ping_pong=pp)
     if 'fly' in only:
         fly_s = 10.0 if quick else 100.0
         f = quad_fly_timing(fly_s)
@@ -760,6 +682,22 @@ def main(args) -> int:
         goals.append(('quad fly (start-up excluded)', f'{f["rtf_after_startup"]:.2f} x real time',
                       '>= 5 x', f['rtf_after_startup'] >= 5))
         summary['quad_fly'] = f
+        # issue 22: the marginal real-time factor of a whole quad fly (scoring and plots
+        # included), a long flight against a short one, in the default layout
+        short_s, long_s = (5.0, 15.0) if quick else (10.0, 60.0)
+        marginal = {}
+        for label, extra, goal in (('smo', ('--observers', 'smo', '--feedback', 'smo'), 10),
+                                   ('default', (), 5)):
+            short, long = quad_fly_timing(short_s, extra), quad_fly_timing(long_s, extra)
+            marginal[label] = m = (long['sim_s'] - short['sim_s']) / (long['total_s']
+                                                                      - short['total_s'])
+            rows.append((f'quad fly marginal real-time factor, {label} graph '
+                         f'({default_cfg["run"]["layout"]})', m,
+                         f'{long_s:.0f} s flight {long["total_s"]:.1f} s against {short_s:.0f} '
+                         f's {short["total_s"]:.1f} s, scoring and plots included'))
+            goals.append((f'quad fly marginal, {label} graph (issue 22)', f'{m:.2f} x real time',
+                          f'>= {goal} x', m >= goal))
+        summary['quad_fly_marginal'] = marginal
     if 'realtime' in only:
         rt_s = 10.0 if quick else 60.0
         r = realtime_flight(rt_s)

@@ -1,9 +1,9 @@
 """The bare lockstep ring: the floor of the graph's cost per step (`quad bench`, issue 12).
 
-The same processes as the node graph (plant, controller, each observer, recorder), each an
-rclpy node on the EventsExecutor in its own process (quad_bringup.evaluate.ring_node), that
-per step does exactly the graph's publishes and takes (the same topic names and counts per
-step, the graph's QoS: quad_msgs_py.qos.qos_for, STEP_QOS for every per-step topic) with
+The same nodes as the node graph (plant, controller, each observer, recorder), each an
+rclpy node on the EventsExecutor (quad_bringup.evaluate.ring_node), that per step does
+exactly the graph's publishes and takes (the same topic names and counts per step, the
+graph's QoS: quad_msgs_py.qos.qos_for, STEP_QOS for every per-step topic) with
 empty payloads, in the graph's order (docs/protocol.md "One step k"): the plant publishes
 its per-step topics, each observer takes what it subscribes (y and u; the oracle the truth)
 and publishes its estimate, the controller takes every estimate and publishes on the
@@ -16,8 +16,15 @@ Not in the ring (none of it is per-step traffic): /diagnostics (1 Hz health and 
 /quad/feedback (once, and on a switch), the /quad/sync/ ready, end, membership and joined
 topics, and the launcher's monitor (which also takes the recorder's progress: 1 take per
 PROGRESS_EVERY_STEPS steps more in the graph). The ring's steps per second is the most a
-lockstep graph of these processes can reach on this machine: the middleware and
-executor floor, with no numerics, conversions or bag.
+lockstep graph of these nodes in that process layout can reach on this machine: the
+middleware and executor floor, with no numerics, conversions or bag.
+
+The layout says which nodes share a process, in the graph's `run.layout` syntax and with
+its parser and process names (quad_bringup.config.layout): 'processes' (one process per
+node), 'composed' (every node in one process, on one EventsExecutor, one context), or groups
+'plant,controller;mlnn,smo;recorder' (a node not named gets a process of its own). Nodes
+sharing a process share its CPU: the CPU per step is reported per process
+(RingResult.cpu_ms_per_step_by_process; RingResult.processes says which nodes each has).
 """
 from __future__ import annotations
 
@@ -34,6 +41,7 @@ from dataclasses import dataclass, field
 from quad_msgs_py import topics as T
 from quad_msgs_py.graph import LAUNCHER, PLANT, CONTROLLER, RECORDER, graph_plan
 
+from ..config.layout import named_groups
 from ..launch.domain import DomainLease, run_environment
 
 #: The recorder publishes its progress every this many steps (the recorder node's rule).
@@ -89,6 +97,12 @@ def count_table(observers, feedback: str) -> dict[str, dict[str, float]]:
     return table
 
 
+def mixed_layout(observers) -> str:
+    """The mixed layout of the bench: plant, controller and recorder in one process, the
+    observers in a second."""
+    return f'{PLANT},{CONTROLLER},{RECORDER};' + ','.join(observers)
+
+
 @dataclass
 class RingResult:
     observers: list
@@ -98,6 +112,9 @@ class RingResult:
     rate_hz: float
     nodes: dict = field(default_factory=dict)     # name -> the node's RESULT
     startup_s: float = 0.0                        # spawn to every node READY
+    layout: str = 'processes'
+    processes: dict = field(default_factory=dict)   # process name -> [node names]
+    process_results: dict = field(default_factory=dict)   # process name -> its PROCESS
 
     @property
     def steps_per_s(self) -> float:
@@ -117,8 +134,21 @@ class RingResult:
         return table
 
     def cpu_ms_per_step(self) -> dict[str, float]:
+        """Per node: the CPU ms per step of the node's process over the node's timed steps
+        (a node sharing a process is charged the whole process's: see the by-process)."""
         return {name: r['cpu_s'] / max(r['timed_steps'], 1) * 1e3
                 for name, r in self.nodes.items()}
+
+    def cpu_ms_per_step_by_process(self) -> dict[str, float]:
+        """CPU ms per step of each process (all its nodes), over its timed steps (from the
+        first of its nodes to reach the warm-up step to the last to do its last step)."""
+        return {name: r['cpu_s'] / max(r['timed_steps'], 1) * 1e3
+                for name, r in sorted(self.process_results.items(),
+                                      key=lambda kv: list(self.processes).index(kv[0]))}
+
+    def cpu_ms_per_step_total(self) -> float:
+        """CPU ms per step of the whole ring (every process)."""
+        return sum(self.cpu_ms_per_step_by_process().values())
 
 
 def _reader(stream, q: queue.Queue, name: str):
@@ -129,14 +159,20 @@ def _reader(stream, q: queue.Queue, name: str):
 
 def run_ring(observers, feedback: str | None = None, n_steps: int = 2000,
              warmup: int = 200, window: int = 100, rate_hz: float = 200.0,
-             timeout_s: float = 120.0) -> RingResult:
+             timeout_s: float = 120.0, layout: str = 'processes') -> RingResult:
     """Fly the bare ring for n_steps (the first `warmup` steps untimed); its own domain id
-    (DomainLease), loopback discovery, one process per node. RuntimeError on a stall."""
+    (DomainLease), loopback discovery, its nodes in processes as `layout` says
+    ('processes', 'composed' or groups: quad_bringup.config.layout; ValueError for a bad
+    one, before any process starts). RuntimeError on a stall."""
     observers = list(observers)
     feedback = feedback or observers[0]
     if n_steps < warmup + 2:
         raise ValueError(f'n_steps ({n_steps}) must exceed warmup ({warmup}) + 1')
     plan = ring_plan(observers, feedback)
+    # the launcher's start order (config.layout.run_nodes): the same process names
+    order = [n for n in (RECORDER, *observers, CONTROLLER, PLANT) if n in plan]
+    processes = dict(named_groups(layout, order + [n for n in plan if n not in order]))
+    where = {node: pname for pname, group in processes.items() for node in group}
     lease = DomainLease.acquire()
     env = run_environment(lease.domain_id, f'ring-{os.getpid()}')
     procs: dict[str, subprocess.Popen] = {}
@@ -144,19 +180,23 @@ def run_ring(observers, feedback: str | None = None, n_steps: int = 2000,
     q: queue.Queue = queue.Queue()
     try:
         started = time.monotonic()
-        for name, io in plan.items():
-            need = {t: sum(1 for other, oio in plan.items() if other != name and t in oio['sub'])
-                    for t in io['pub']}
-            spec = {'name': name, 'role': role_of(name), 'pub': io['pub'], 'sub': io['sub'],
-                    'need': need, 'n_steps': n_steps, 'warmup': warmup, 'window': window,
-                    'progress_every': PROGRESS_EVERY_STEPS, 'feedback': feedback}
-            logs[name] = tempfile.TemporaryFile(mode='w+')
-            procs[name] = p = subprocess.Popen(
-                [sys.executable, '-m', 'quad_bringup.evaluate.ring_node', json.dumps(spec)],
-                env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=logs[name],
+        for pname, group in processes.items():
+            specs = []
+            for name in group:
+                io = plan[name]
+                need = {t: sum(1 for other, oio in plan.items()
+                               if other != name and t in oio['sub']) for t in io['pub']}
+                specs.append({'name': name, 'role': role_of(name), 'pub': io['pub'],
+                              'sub': io['sub'], 'need': need, 'n_steps': n_steps,
+                              'warmup': warmup, 'window': window,
+                              'progress_every': PROGRESS_EVERY_STEPS, 'feedback': feedback})
+            logs[pname] = tempfile.TemporaryFile(mode='w+')
+            procs[pname] = p = subprocess.Popen(
+                [sys.executable, '-m', 'quad_bringup.evaluate.ring_node', json.dumps(specs)],
+                env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=logs[pname],
                 text=True, start_new_session=True)
-            threading.Thread(target=_reader, args=(p.stdout, q, name), daemon=True).start()
-        ready, results, finals, ended = set(), {}, {}, set()
+            threading.Thread(target=_reader, args=(p.stdout, q, pname), daemon=True).start()
+        ready, results, finals, ended, totals = set(), {}, {}, set(), {}
 
         def wait_for(pred, what: str, limit: float):
             deadline = time.monotonic() + limit
@@ -166,32 +206,43 @@ def run_ring(observers, feedback: str | None = None, n_steps: int = 2000,
                     raise RuntimeError(f'ring: {what} not within {limit:.0f} s '
                                        f'(ready {sorted(ready)}, done {sorted(results)})')
                 try:
-                    name, line = q.get(timeout=min(left, 0.5))
+                    pname, line = q.get(timeout=min(left, 0.5))
                 except queue.Empty:
                     continue
                 if line is None:
-                    ended.add(name)
-                    if name not in results:
-                        logs[name].seek(0)
-                        raise RuntimeError(f'ring: {name} exited (code {procs[name].wait()}) '
-                                           f'before its last step: {logs[name].read()[-2000:]}')
-                elif line == 'READY':
+                    ended.add(pname)
+                    if not set(processes[pname]) <= set(results) or pname not in totals:
+                        logs[pname].seek(0)
+                        raise RuntimeError(f'ring: {pname} exited (code {procs[pname].wait()}) '
+                                           f'before its last step: {logs[pname].read()[-2000:]}')
+                    continue
+                kind, _, rest = line.partition(' ')
+                if kind == 'PROCESS':
+                    totals[pname] = json.loads(rest)
+                    continue
+                name, _, payload = rest.partition(' ')
+                if kind not in ('READY', 'RESULT', 'FINAL') or name not in processes[pname]:
+                    continue                # (not the protocol: a stray print)
+                if kind == 'READY':
                     ready.add(name)
-                elif line.startswith('RESULT '):
-                    results[name] = json.loads(line[len('RESULT '):])
-                elif line.startswith('FINAL '):
-                    finals[name] = json.loads(line[len('FINAL '):])
+                elif kind == 'RESULT':
+                    results[name] = json.loads(payload)
+                else:
+                    finals[name] = json.loads(payload)
 
         wait_for(lambda: ready == set(plan), 'every node ready', 60.0)
         startup = time.monotonic() - started
-        procs[PLANT].stdin.write('GO\n')
-        procs[PLANT].stdin.flush()
-        wait_for(lambda: set(results) == set(plan), 'the last step', timeout_s)
+        go = procs[where[PLANT]]
+        go.stdin.write('GO\n')
+        go.stdin.flush()
+        wait_for(lambda: set(results) == set(plan) and set(totals) == set(processes),
+                 'the last step', timeout_s)
         for p in procs.values():
             p.stdin.close()                 # the nodes report FINAL and exit
         # the FINAL lines, not the exits: a process may take its time in rclpy's shutdown
         # (seen once: 30 s were not enough); the block below stops it anyway
-        wait_for(lambda: set(finals) | ended == set(plan), 'the final counts', 60.0)
+        wait_for(lambda: set(finals) | {n for pn in ended for n in processes[pn]} == set(plan),
+                 'the final counts', 60.0)
         if set(finals) != set(plan):
             raise RuntimeError(f'ring: {sorted(set(plan) - set(finals))} exited without '
                                'their final counts')
@@ -215,7 +266,8 @@ def run_ring(observers, feedback: str | None = None, n_steps: int = 2000,
     plant = results[PLANT]
     return RingResult(observers=observers, n_steps=n_steps, timed_steps=plant['timed_steps'],
                       wall_s=plant['wall_s'], rate_hz=rate_hz, nodes=results,
-                      startup_s=startup)
+                      startup_s=startup, layout=layout, processes=processes,
+                      process_results=totals)
 
 
 def format_counts(observers, feedback: str, result: RingResult | None = None) -> str:
@@ -237,23 +289,39 @@ def format_counts(observers, feedback: str, result: RingResult | None = None) ->
     return '\n'.join(lines)
 
 
+def _members(result: RingResult, process: str) -> str:
+    nodes = result.processes[process]
+    return '' if nodes == [process] else f' ({",".join(nodes)})'
+
+
 def main(argv=None) -> int:
-    """python -m quad_bringup.evaluate.ring [--steps N] [--observers a,b]"""
+    """python -m quad_bringup.evaluate.ring [--steps N] [--observers a,b] [--layout L]"""
     import argparse
     parser = argparse.ArgumentParser(description='the bare lockstep ring (quad bench floor)')
     parser.add_argument('--steps', type=int, default=4000)
     parser.add_argument('--observers', default=None, help='one configuration, e.g. smo')
+    parser.add_argument('--layout', default='processes',
+                        help="which nodes share a process: processes (one each), composed "
+                             "(all in one), mixed (plant,controller,recorder; the observers) "
+                             "or groups, e.g. 'plant,controller;smo;recorder'")
     args = parser.parse_args(argv)
     configs = ([args.observers.split(',')] if args.observers else
                [['smo'], ['mlnn', 'shlnn', 'ekf', 'smo']])
     for observers in configs:
-        result = run_ring(observers, n_steps=args.steps, warmup=min(200, args.steps // 5))
-        print(f'ring {",".join(observers)}: {result.steps_per_s:.0f} steps/s = real-time '
-              f'factor {result.real_time_factor:.2f} at 200 Hz ({result.timed_steps} steps '
-              f'in {result.wall_s:.2f} s; start-up {result.startup_s:.1f} s)')
+        layout = mixed_layout(observers) if args.layout == 'mixed' else args.layout
+        try:
+            result = run_ring(observers, n_steps=args.steps, warmup=min(200, args.steps // 5),
+                              layout=layout)
+        except ValueError as e:
+            parser.error(str(e))
+        print(f'ring {",".join(observers)}, layout {layout}: {result.steps_per_s:.0f} steps/s '
+              f'= real-time factor {result.real_time_factor:.2f} at 200 Hz '
+              f'({result.timed_steps} steps in {result.wall_s:.2f} s; start-up '
+              f'{result.startup_s:.1f} s)')
         print(format_counts(observers, observers[0], result))
-        print('  CPU ms per step: ' + ', '.join(f'{n} {v:.3f}' for n, v in
-                                                result.cpu_ms_per_step().items()))
+        print(f'  CPU ms per step: total {result.cpu_ms_per_step_total():.3f}; by process: '
+              + ', '.join(f'{n}{_members(result, n)} {v:.3f}' for n, v in
+                          result.cpu_ms_per_step_by_process().items()))
     return 0
 
 
