@@ -252,7 +252,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True,
         host = {node: p for p in processes for node in p.nodes}   # node -> its process
         # Hang watchdogs: the plant's own timeouts end a stuck flight long before.
         startup_limit = float(cfg['run']['startup_timeout_s']) + timeout_s + 10
-        stall_limit = stall_limit_s(cfg, len(processes))
+        stall_limit = stall_limit_s(cfg, len(host))         # nodes, in any layout
         while True:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
