@@ -21,6 +21,7 @@ from . import convert as C
 from . import faults as F
 from .convert import MessageError, header_ns, raw_stamp_ns
 from . import topics as T
+from .graph import CONTROLLER as CONTROLLER_NODE, PLANT as PLANT_NODE
 from .graph import LAUNCHED_ENV, active_observers, expected_subscribers, graph_plan, is_replay
 from .qos import acting_reader_qos, qos_for, realtime_qos
 
@@ -61,6 +62,7 @@ class QuadNode(Node):
         self._ready_pub = None
         self._last_stamp_ns = 0
         self._next_health_step: int | None = None
+        self._health_phase = self.health_phase()
         self.event_counts: dict[str, int] = {}
         self._own_section = _UNDECLARED           # declare_configuration sets it
 
@@ -258,14 +260,27 @@ class QuadNode(Node):
 
     def health_due(self, k: int) -> bool:
         """The 1 Hz health is due at step k: the first step at or after each whole second
-        of sim time (a realtime node that skips stale steps may skip the second itself)."""
-        rate = int(round(self.rate_hz))
+        of sim time, shifted by this node's health phase (realtime; 0 in lockstep); a
+        realtime node that skips stale steps may skip the due step itself."""
+        rate, phase = int(round(self.rate_hz)), self._health_phase
         if self._next_health_step is None:
-            self._next_health_step = -(-k // rate) * rate
+            self._next_health_step = -(-(k - phase) // rate) * rate + phase
         if k < self._next_health_step:
             return False
-        self._next_health_step = (k // rate + 1) * rate
+        self._next_health_step = ((k - phase) // rate + 1) * rate + phase
         return True
+
+    def health_phase(self) -> int:
+        """Realtime: the step within each second at which this node's health is due, the
+        nodes spread over the second (plant 0, controller, then each observer); so no one
+        step carries every node's health, a burst that held commands late when the nodes
+        share a process (docs/protocol.md "Realtime"). Lockstep: 0, the whole second."""
+        if not self.realtime:
+            return 0
+        order = [PLANT_NODE, CONTROLLER_NODE, *self.observer_names]
+        name = self.get_name()
+        slot = order.index(name) if name in order else len(order)
+        return slot * int(round(self.rate_hz)) // (len(order) + 1)
 
     def health(self, stamp_ns: int, values: dict):
         if self._diag_pub is not None:

@@ -296,6 +296,7 @@ def realtime_node(core, rate_hz=200.0):
     node.latest = LatestInputs(node.host.hover)
     node.pending = None
     node._next_health_step = None
+    node._health_phase = 0                              # (the whole second, as in lockstep)
     node.next_step = None
     node.last_y = node.last_u = None
     node._last_stamp_ns = 0

@@ -39,12 +39,19 @@ from .progress import RecordingProgress
 PROGRESS_EVERY_STEPS = 10
 
 
+#: The longest a chunk stays open, in sim time. Small chunks make small bursts: closing one
+#: (a copy, its CRC, the write) holds the recorder's thread, and with it every node of its
+#: process when composed; chunks of 0.5 s (about 530 KB of the default graph) held realtime
+#: commands late at every close, chunks of 0.1 s (about 110 KB) do not (issue 22).
+MAX_CHUNK_S = 0.1
+
+
 def flush_interval_ns(config: dict) -> int:
     """Flush often enough that a recorder killed when the plant is at sim time t leaves
     every message up to t - 1 s: the recorder runs at most recorder_window_steps behind the
-    plant, so flush every (1 s - that lag), but at least every 0.1 s of sim time."""
+    plant, so flush every (1 s - that lag), and at least every MAX_CHUNK_S of sim time."""
     lag_s = config['run']['recorder_window_steps'] / config['run']['rate_hz']
-    return int(round(max(0.1, 1.0 - lag_s) * 1e9))
+    return int(round(min(MAX_CHUNK_S, max(0.1, 1.0 - lag_s)) * 1e9))
 
 
 class RecorderNode(QuadNode):
@@ -247,7 +254,11 @@ def _feedback_name(data: bytes) -> str:
 
 
 def _changes(data: bytes) -> list[dict]:
-    """The controller's switch and fallback events in a serialized DiagnosticArray."""
+    """The controller's switch and fallback events in a serialized DiagnosticArray. Only a
+    message that holds the word of one is decoded (a 1 Hz health never does: decoding each
+    was the recorder's share of the health burst, docs/protocol.md "Realtime")."""
+    if b'switch' not in data and b'fallback' not in data:
+        return []
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
     try:
