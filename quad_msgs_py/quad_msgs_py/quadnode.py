@@ -89,10 +89,8 @@ class QuadNode(Node):
         """The callback as the executor calls it: nothing once the node has finished (it is
         destroyed after the executor's batch) or while it is frozen (a `freeze` fault), and
         told to the container's CallbackWatch when there is one."""
-        faults = self.faults
+        node, faults = self, self.faults
         label = f'{getattr(callback, "__name__", "callback")} ({what})'
-
-        node = self
 
         def guarded(*args):
             if faults.frozen or node.finished:
@@ -471,8 +469,8 @@ def spin_nodes(factories, argv=None, exit_with=()):
     (on_shutdown) run in reverse start order, so producers stop before the recorder.
 
     The signals only set a flag the loop checks between batches of callbacks (every 50 ms),
-    so a callback is never interrupted half-way (and the node's on_shutdown, e.g. the recorder closing its bag, runs
-    on a consistent state)."""
+    so a callback is never interrupted half-way (and the node's on_shutdown, e.g. the
+    recorder closing its bag, runs on a consistent state)."""
     import signal
 
     from rclpy.signals import SignalHandlerOptions
