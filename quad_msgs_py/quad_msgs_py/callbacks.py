@@ -30,23 +30,13 @@ class CallbackWatch:
         self._last_report = 0.0
         self.poll_s = float(poll_s)
         self.stream = stream if stream is not None else sys.stderr
+        # what runs now, set by the executor thread around each callback (QuadNode._guarded:
+        # since, then node and callback; node None again when it returns)
         self.node = self.callback = None
         self.since = 0.0
         self._reported = None             # (node, callback, since) reported as blocked
         self._stop = threading.Event()
         self._thread = None
-
-    # -- the executor thread ---------------------------------------------------------------
-    def wrap(self, node: str, label: str, fn):
-        """fn, telling the watch while it runs."""
-        def watched(*args):
-            self.since = time.monotonic()
-            self.node, self.callback = node, label
-            try:
-                return fn(*args)
-            finally:
-                self.node = None
-        return watched
 
     # -- the watch thread ------------------------------------------------------------------
     def start(self) -> 'CallbackWatch':
@@ -66,7 +56,7 @@ class CallbackWatch:
         current = (node, callback, since) if node is not None else None
         if self._reported is not None and current != self._reported:
             r_node, r_callback, r_since = self._reported
-            self._emit(UNBLOCKED, r_node, r_callback, time.monotonic() - r_since)
+            self._emit(UNBLOCKED, r_node, r_callback, now - r_since)
             self._reported = None
         if current is None or now - since <= self.report_after_s:
             return

@@ -21,13 +21,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .graph import RECORDER
+
 SILENT, NAN, STALL, FREEZE, CLEAR = 'silent', 'nan', 'stall', 'freeze', 'clear'
 KINDS = (SILENT, NAN, STALL, FREEZE)
 #: The node parameter `quad fault` sets.
 PARAMETER = 'fault'
 DEFAULT_STALL_S = 1.0
 #: Nodes whose step outputs carry no values a `nan` fault could spoil.
-NO_VALUES = ('recorder',)
+NO_VALUES = (RECORDER,)
 
 
 class FaultError(ValueError):
@@ -104,9 +106,10 @@ def parse_request(node: str, text: str) -> Fault:
         if kind != STALL:
             raise FaultError(f'{text!r}: only a stall takes a duration (stall:SECONDS)')
         try:
-            for_s = _number(float(duration), 'the stall\'s duration')
+            seconds = float(duration)
         except ValueError:
             raise FaultError(f'{text!r}: the duration must be a number of seconds') from None
+        for_s = _number(seconds, 'the stall\'s duration')
     return Fault(node, kind, 0.0, for_s)
 
 

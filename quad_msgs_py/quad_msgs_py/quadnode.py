@@ -77,28 +77,39 @@ class QuadNode(Node):
                                     *args, **kwargs)
 
     def create_publisher(self, *args, **kwargs):
+        """Every publisher, rclpy's own /parameter_events too (Node.__init__ creates it after
+        QuadNode set the list up): a `silent` fault silences them all."""
         pub = super().create_publisher(*args, **kwargs)
-        mine = self.__dict__.get('_all_publishers')   # (None: rclpy's own, in Node.__init__)
-        if mine is not None:
-            mine.append(pub)
-            if self.faults.silent:
-                pub.publish = _dropped
+        self._all_publishers.append(pub)
+        if self.faults.silent:
+            pub.publish = _dropped
         return pub
 
     def _guarded(self, callback, what: str):
         """The callback as the executor calls it: nothing once the node has finished (it is
         destroyed after the executor's batch) or while it is frozen (a `freeze` fault), and
         told to the container's CallbackWatch when there is one."""
-        node, faults = self, self.faults
+        node, faults, watch = self, self.faults, callbacks.ACTIVE
         label = f'{getattr(callback, "__name__", "callback")} ({what})'
+        if watch is None:
+            def guarded(*args):
+                if faults.frozen or node.finished:
+                    return None
+                return callback(*args)
+        else:                   # one frame per callback, not two: this is the step's path
+            name = self.get_name()
 
-        def guarded(*args):
-            if faults.frozen or node.finished:
-                return None
-            return callback(*args)
+            def guarded(*args):
+                if faults.frozen or node.finished:
+                    return None
+                watch.since = time.monotonic()
+                watch.node, watch.callback = name, label
+                try:
+                    return callback(*args)
+                finally:
+                    watch.node = None
         guarded.__name__ = label
-        watch = callbacks.ACTIVE
-        return guarded if watch is None else watch.wrap(self.get_name(), label, guarded)
+        return guarded
 
     def fault_step(self, k: int) -> None:
         """Called by the node at each step k it handles: begin the faults due at k (each
@@ -459,11 +470,11 @@ def node_main(description: str, make_node, argv=None, add_arguments=None):
 
 def spin(node_factory, argv=None):
     """One node in this process: spin_nodes with one."""
-    spin_nodes([('node', node_factory)], argv)
+    spin_nodes([node_factory], argv)
 
 
 def spin_nodes(factories, argv=None, exit_with=()):
-    """Create the nodes ((name, factory) in start order) and spin them on one executor until
+    """Create the nodes (one factory each, in start order) and spin them on one executor until
     each has finished (a finished node is destroyed at once, the others go on), until one in
     `exit_with` has, or until SIGINT/SIGTERM; clean up always. The nodes' last words
     (on_shutdown) run in reverse start order, so producers stop before the recorder.
@@ -482,16 +493,16 @@ def spin_nodes(factories, argv=None, exit_with=()):
     executor = None
     try:
         executor = make_executor()
-        for _name, factory in factories:
+        for factory in factories:
             node = factory()
             nodes.append(node)
             executor.add_node(node)
         never = Future()
         while rclpy.ok() and nodes and not stop:
             # 50 ms of callbacks per call, not one: the loop's own Python (rclpy.ok, the
-            # finished check) once per batch (measured: about a fifth less CPU per step for
-            # the SMO graph composed); a node that finished mid-batch takes no more callbacks
-            # (QuadNode._guarded) and is destroyed after the batch
+            # finished check) once per batch (measured, SMO graph composed, 30 s: 8 % and
+            # 22 % less CPU in two A/B pairs, start-up included); a node that finished
+            # mid-batch takes no more callbacks (QuadNode._guarded), destroyed after it
             executor.spin_until_future_complete(never, timeout_sec=0.05)
             for node in [n for n in nodes if n.finished]:
                 nodes.remove(node)

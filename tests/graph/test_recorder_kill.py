@@ -1,9 +1,9 @@
 """A SIGKILLed recorder: the flight goes on, the launcher recovers the bag, it scores.
 
-Flush policy (bag.BagWriter, recorder_node.flush_interval_ns): a chunk is closed and flushed
-when it exceeds 768 KiB or when a message's log time is (1 s - the recorder's allowed lag,
-0.5 s at the defaults) past the previous flush, so a recorder killed when the plant is at sim
-time t leaves every message stamped up to t - 1 s.
+Flush policy (bag.BagWriter, recorder_node.FLUSH_INTERVAL_NS): a chunk is closed and flushed
+when it exceeds 768 KiB or when a message's log time is 0.1 s past the previous flush, so a
+recorder killed when the plant is at sim time t (the recorder at most 0.5 s behind at the
+defaults) leaves every message stamped up to t - 1 s.
 """
 from __future__ import annotations
 

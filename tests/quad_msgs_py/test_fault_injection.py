@@ -1,7 +1,6 @@
 """Injected faults as configuration (quad_msgs_py.faults) and the container's callback watch
 (quad_msgs_py.callbacks): the ROS-free rules."""
 import io
-import time
 
 import numpy as np
 import pytest
@@ -39,8 +38,10 @@ def test_a_bad_schedule_entry_is_named(bad, words):
 def test_runtime_requests():
     assert F.parse_request('smo', 'stall:0.5') == F.Fault('smo', 'stall', 0.0, 0.5)
     assert F.parse_request('smo', 'clear').kind == 'clear'
-    for bad in ('silent:2', 'stall:x', 'explode'):
-        with pytest.raises(F.FaultError):
+    for bad, words in (('silent:2', 'only a stall'), ('stall:x', 'a number of seconds'),
+                       ('stall:-1', 'must be a finite number >= 0'),
+                       ('explode', 'unknown fault kind')):
+        with pytest.raises(F.FaultError, match=words):
             F.parse_request('smo', bad)
 
 
@@ -82,29 +83,33 @@ def test_nan_payloads_decode_to_the_readers_non_finite_error():
 
 
 def test_the_watch_names_a_blocking_callback_and_its_return():
+    """As QuadNode._guarded tells it: a callback that has held the thread beyond
+    report_after_s is named (and again every repeat_s), then its return."""
     stream = io.StringIO()
-    watch = callbacks.CallbackWatch(report_after_s=0.05, stream=stream, repeat_s=0.1)
-    seen = []
-    slow = watch.wrap('smo', 'on_measurement (/quad/measurement)',
-                      lambda: (time.sleep(0.2), seen.append(1)))
-    import threading
-    t = threading.Thread(target=slow)
-    t.start()
-    time.sleep(0.12)
-    watch.check()
+    watch = callbacks.CallbackWatch(report_after_s=1.0, stream=stream, repeat_s=5.0)
+    watch.since, watch.node, watch.callback = 100.0, 'smo', 'on_measurement (/quad/measurement)'
+    watch.check(now=100.5)
+    assert stream.getvalue() == ''                                     # not yet
+    watch.check(now=101.5)
     blocked = callbacks.last_blocked(stream.getvalue())
-    assert blocked['node'] == 'smo' and blocked['callback'].startswith('on_measurement')
-    assert blocked['held_s'] > 0.05
-    t.join()
-    watch.check()
-    assert seen == [1]
-    assert callbacks.last_blocked(stream.getvalue()) is None          # it returned
+    assert blocked == {'node': 'smo', 'callback': 'on_measurement (/quad/measurement)',
+                       'held_s': 1.5}
+    watch.check(now=102.0)
+    assert stream.getvalue().count('BLOCKED') == 1                     # once per repeat_s
+    watch.check(now=106.6)
+    assert callbacks.last_blocked(stream.getvalue())['held_s'] == 6.6
+    watch.node = None                                                  # it returned
+    watch.check(now=107.0)
+    assert callbacks.last_blocked(stream.getvalue()) is None
     assert callbacks.last_blocked(stream.getvalue(), now_blocked_only=False)['node'] == 'smo'
+    assert 'UNBLOCKED' in stream.getvalue()
 
 
 def test_a_quick_callback_is_never_reported():
     stream = io.StringIO()
-    watch = callbacks.CallbackWatch(report_after_s=10.0, stream=stream)
-    assert watch.wrap('plant', 'on_tick', lambda x: x + 1)(1) == 2
-    watch.check()
+    watch = callbacks.CallbackWatch(report_after_s=1.0, stream=stream)
+    watch.since, watch.node, watch.callback = 100.0, 'plant', 'on_tick'
+    watch.check(now=100.2)
+    watch.node = None
+    watch.check(now=100.3)
     assert stream.getvalue() == ''

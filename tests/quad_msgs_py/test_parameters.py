@@ -9,7 +9,9 @@ import yaml
 from rclpy.node import Node
 
 from quad_bringup.config import ConfigError, load_parameter_file, resolve, to_parameter_file
+from quad_msgs_py import callbacks
 from quad_msgs_py import parameters as P
+from quad_msgs_py.faults import FaultState
 from quad_msgs_py.quadnode import ConfigurationMismatch, QuadNode, _plain
 
 
@@ -127,6 +129,7 @@ class BareNode(QuadNode):
     declare_configuration and the parameter callback need."""
 
     def __init__(self, name: str, context, cfg: dict):
+        self.faults, self._all_publishers = FaultState([], 200.0), []   # (as QuadNode's)
         Node.__init__(self, name, context=context)
         self.config = json.loads(json.dumps(cfg))
         self.rate_hz = 200.0
@@ -208,4 +211,30 @@ def test_a_request_setting_a_handled_key_and_gains_together_is_all_or_nothing():
         assert node.get_parameter('feedback').value == 'ekf'
         node.destroy_node()
     finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_every_callback_is_guarded_and_told_to_the_container_watch():
+    """QuadNode's callbacks as the executor calls them: told to the container's watch while
+    they run (node, callback, since), nothing while the node is frozen or once finished."""
+    cfg = resolve(None)
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['t'])
+    watch = callbacks.CallbackWatch()
+    callbacks.ACTIVE = watch
+    try:
+        node = BareNode('smo', context, cfg)
+        node.finished = False
+        seen = []
+        timer = node.create_timer(3600.0, lambda: seen.append((watch.node, watch.callback)))
+        assert timer.callback() is None and watch.node is None      # returned: nobody runs
+        assert seen == [('smo', '<lambda> (timer 3600 s)')] and watch.since > 0
+        node.faults.frozen = True
+        timer.callback()
+        node.faults.frozen, node.finished = False, True
+        timer.callback()
+        assert len(seen) == 1
+        node.destroy_node()
+    finally:
+        callbacks.ACTIVE = None
         rclpy.try_shutdown(context=context)

@@ -22,13 +22,15 @@ PROCESSES = 'processes'
 CONTAINER = 'container'
 
 
+def start_order(observers, replay: bool = False) -> list[str]:
+    """The nodes of a graph with these observer nodes in start order: the recorder first,
+    the plant (or a replay's player, node name `plant`) last; a replay has no controller."""
+    return [RECORDER, *observers, *([] if replay else [CONTROLLER]), PLANT]
+
+
 def run_nodes(cfg: dict) -> list[str]:
-    """The run's nodes in start order: the recorder first, the plant (or a replay's player,
-    node name `plant`) last."""
-    nodes = [RECORDER, *active_observers(cfg)]
-    if not is_replay(cfg):
-        nodes.append(CONTROLLER)
-    return nodes + [PLANT]
+    """The run's nodes in start order (start_order)."""
+    return start_order(active_observers(cfg), is_replay(cfg))
 
 
 def process_groups(layout: str, nodes: list[str]) -> list[list[str]]:

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from quad_msgs_py import topics as T
 from quad_msgs_py.graph import LAUNCHER, PLANT, CONTROLLER, RECORDER, graph_plan
 
-from ..config.layout import named_groups
+from ..config.layout import named_groups, start_order
 from ..launch.domain import DomainLease, run_environment
 
 #: The recorder publishes its progress every this many steps (the recorder node's rule).
@@ -169,9 +169,8 @@ def run_ring(observers, feedback: str | None = None, n_steps: int = 2000,
     if n_steps < warmup + 2:
         raise ValueError(f'n_steps ({n_steps}) must exceed warmup ({warmup}) + 1')
     plan = ring_plan(observers, feedback)
-    # the launcher's start order (config.layout.run_nodes): the same process names
-    order = [n for n in (RECORDER, *observers, CONTROLLER, PLANT) if n in plan]
-    processes = dict(named_groups(layout, order + [n for n in plan if n not in order]))
+    # the launcher's start order: the same process names
+    processes = dict(named_groups(layout, start_order(observers)))
     where = {node: pname for pname, group in processes.items() for node in group}
     lease = DomainLease.acquire()
     env = run_environment(lease.domain_id, f'ring-{os.getpid()}')

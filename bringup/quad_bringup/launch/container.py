@@ -80,7 +80,7 @@ def main(argv=None):
     names = [n.strip() for n in args.nodes.split(',') if n.strip()]
     if not names or len(set(names)) != len(names):
         raise SystemExit(f'container_node: --nodes {args.nodes!r}: give each node once')
-    factories = [(name, node_factory(name, config, args)) for name in names]
+    factories = [node_factory(name, config, args) for name in names]
     watch = callbacks.CallbackWatch(report_after_s=BLOCKED_REPORT_S)
     callbacks.ACTIVE = watch.start()
     try:

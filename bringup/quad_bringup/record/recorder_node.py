@@ -46,19 +46,18 @@ PROGRESS_EVERY_STEPS = 10
 MAX_CHUNK_S = 0.1
 
 
-def flush_interval_ns(config: dict) -> int:
-    """Flush often enough that a recorder killed when the plant is at sim time t leaves
-    every message up to t - 1 s: the recorder runs at most recorder_window_steps behind the
-    plant, so flush every (1 s - that lag), and at least every MAX_CHUNK_S of sim time."""
-    lag_s = config['run']['recorder_window_steps'] / config['run']['rate_hz']
-    return int(round(min(MAX_CHUNK_S, max(0.1, 1.0 - lag_s)) * 1e9))
+#: The bag writer flushes every MAX_CHUNK_S of sim time. A recorder killed when the plant is
+#: at sim time t then leaves every message up to t - lag - MAX_CHUNK_S, lag the recorder's
+#: at most recorder_window_steps behind the plant: up to t - 1 s while that lag is at most
+#: 0.9 s (the default, 100 steps at 200 Hz, is 0.5 s).
+FLUSH_INTERVAL_NS = int(round(MAX_CHUNK_S * 1e9))
 
 
 class RecorderNode(QuadNode):
     def __init__(self, config: dict, bag_dir: str, run_metadata: dict,
                  foxglove: str | None = None):
         super().__init__('recorder', config)
-        self.writer = BagWriter(bag_dir, flush_interval_ns=flush_interval_ns(config))
+        self.writer = BagWriter(bag_dir, flush_interval_ns=FLUSH_INTERVAL_NS)
         self.writer.add_metadata('quad_run', quad_run_record(run_metadata))
         self.live = self.start_live_view(foxglove) if foxglove else None
         self.timeout_s = float(config['run']['timeout_s'])
