@@ -1,7 +1,7 @@
 """The golden open-loop data of the numerics (tests/data/golden, docs/testing.md "Numerics:
-golden data") and the one comparison the golden tests make: every step within 1e-12 of the
-frozen implementation's output, relative to max(1, |value|), and whether it is bit-identical
-(recorded in the test's user properties; run with -s to see it printed)."""
+golden data") and the one comparison the golden tests make: every step within TOLERANCE of
+the frozen implementation's output, relative to max(1, |value|), and whether it is
+bit-identical (recorded in the test's user properties; run with -s to see it printed)."""
 from __future__ import annotations
 
 import json
@@ -11,7 +11,7 @@ import numpy as np
 
 GOLDEN = Path(__file__).resolve().parent / 'data' / 'golden'
 CASES = ('A', 'B')
-TOLERANCE = 1e-12
+TOLERANCE = 1e-9          # issue 23: the compiled kernels agree to 1e-9 relative
 
 
 def load_case(case: str) -> tuple[dict, dict]:
@@ -44,3 +44,42 @@ def assert_matches_golden(label: str, outputs: dict, golden: dict, record_proper
                                    > TOLERANCE)[0][0])
             raise AssertionError(f'{label} {key}: first off at step {step}; max scaled '
                                  f'difference {scaled:.3g} > {TOLERANCE} (bit identical {exact})')
+
+
+def replay_cores(case: str, steps: int) -> dict:
+    """Every core (the plant, the controller, each built-in observer) replayed open loop on
+    the first `steps` golden inputs of `case`, as the golden tests replay them:
+    {key: array}. For the one-source test (tests/quad_plant/test_kernels_one_source.py),
+    which runs it compiled and with NUMBA_DISABLE_JIT=1."""
+    from quad_observers.host import ObserverHost
+    from quad_observers.registry import load_class, observer_config
+    from quad_plant.mixing import mix
+    from quad_plant.params import initial_rotor_speeds, vehicle_params
+    from quad_plant.plant import Plant
+    from quad_smc.controller import SlidingModeController, controller_model
+
+    cfg, golden = load_case(case)
+    rate = float(cfg['run']['rate_hz'])
+    dt = 1.0 / rate
+    out = {}
+    plant = Plant(cfg)
+    samples = [plant.reset(initial_rotor_speeds(cfg))]
+    samples += [plant.step(cmd) for cmd in golden['plant_rotor_cmd'][:steps - 1]]
+    for key in ('state', 'measurement', 'wind', 'rotor_speeds', 'thrusts'):
+        out[f'plant_{key}'] = np.array([getattr(s, key) for s in samples])
+    controller = SlidingModeController(cfg['controller'], controller_model(cfg), dt)
+    outs = [controller.step(k / rate, x) for k, x in enumerate(golden['controller_estimate'][:steps])]
+    for key in ('U', 'rotor_cmd', 'reference'):
+        out[f'controller_{key}'] = np.array([getattr(o, key) for o in outs])
+    hover = mix(initial_rotor_speeds(cfg), vehicle_params(cfg['vehicle']))
+    for name in ('mlnn', 'shlnn', 'ekf', 'smo'):
+        host = ObserverHost(load_class(name)(observer_config(cfg, name), dt), hover, dt)
+        out[f'observer_{name}'] = np.array([
+            host.step(k, golden['observer_y'][k], golden['observer_u_prev'][k]).estimate
+            for k in range(steps)])
+    return out
+
+
+if __name__ == '__main__':          # python goldenutil.py CASE STEPS OUT.npz
+    import sys
+    np.savez(sys.argv[3], **replay_cores(sys.argv[1], int(sys.argv[2])))

@@ -13,8 +13,8 @@ with R = Rz(psi) Ry(theta) Rx(phi) mapping body to world.
 Every function validates its input and raises :class:`MessageError` (a ValueError) with a
 clear message on wrong sizes, non-finite values, bad stamps or wrong joint names.
 Decoders use attribute access only, so they accept rclpy messages and the objects of the
-``rosbags`` deserializer alike. The hot paths (state <-> Odometry) use ``math`` on Python
-floats, not numpy, because they run at the step rate for every observer.
+``rosbags`` deserializer alike. The hot paths (state <-> Odometry) run at the step rate for
+every observer: their arithmetic is compiled (quad_msgs_py.rotations), the checks here.
 """
 from __future__ import annotations
 
@@ -30,6 +30,7 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from . import rotations as R
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
 __all__ = [
@@ -56,7 +57,7 @@ NS_PER_S = 1_000_000_000
 _INT32_MIN, _INT32_MAX = -2 ** 31, 2 ** 31 - 1
 _ROTOR_LIST = list(ROTOR_NAMES)
 _isfinite = math.isfinite
-_sin, _cos, _atan2, _hypot = math.sin, math.cos, math.atan2, math.hypot
+_sin, _cos = math.sin, math.cos
 
 
 # --- validation helpers ------------------------------------------------------------------
@@ -238,15 +239,7 @@ def wrap_angle(a):
     return _wrap(a)
 
 
-def _quat(phi, theta, psi):
-    hr, hp, hy = 0.5 * phi, 0.5 * theta, 0.5 * psi
-    cr, sr = _cos(hr), _sin(hr)
-    cp, sp = _cos(hp), _sin(hp)
-    cy, sy = _cos(hy), _sin(hy)
-    return (sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy)
+_quat = R.quaternion_of_euler
 
 
 def euler_to_quaternion(phi, theta, psi):
@@ -255,44 +248,28 @@ def euler_to_quaternion(phi, theta, psi):
     return _quat(phi, theta, psi)
 
 
-# The pure-arithmetic pieces below (_quat_norm2, _r_of_quat, _euler_rates, _world_velocity)
-# take Python floats or numpy float64 arrays alike: wire.decode_many evaluates the same
-# expressions elementwise (IEEE-exact +, -, *, /), so there is one source of the math.
-def _quat_norm2(x, y, z, w):
-    return x * x + y * y + z * z + w * w
+# The arithmetic is quad_msgs_py.rotations' (compiled kernels; the bulk decoder,
+# wire.decode_many, runs the same functions on numpy arrays); here: validation.
+_quat_norm2 = R.quaternion_norm2
+_r_of_quat = R.rotation_of_quaternion
+_r_to_euler = R.euler_of_rotation
+_euler_rates = R.euler_rates
 
 
-def _quat_to_r(x, y, z, w, what):
-    """Rotation matrix entries (row-major tuple of 9) of a quaternion, normalised."""
+def _checked_norm2(x, y, z, w, what):
+    """|q|^2 of a quaternion, MessageError unless finite and not (near) zero."""
     n2 = _quat_norm2(x, y, z, w)
     if not _isfinite(n2):
         _bad_values((x, y, z, w), what)
         raise MessageError(f'{what}: quaternion norm overflows')
     if n2 < 1e-20:
         raise MessageError(f'{what}: quaternion ({x}, {y}, {z}, {w}) has (near) zero norm')
-    return _r_of_quat(x, y, z, w, n2)
+    return n2
 
 
-def _r_of_quat(x, y, z, w, n2):
-    """Rotation matrix entries of a quaternion of squared norm n2 (checked by the caller)."""
-    s = 2.0 / n2
-    xx, yy, zz = s * x * x, s * y * y, s * z * z
-    xy, xz, yz = s * x * y, s * x * z, s * y * z
-    wx, wy, wz = s * w * x, s * w * y, s * w * z
-    return (1.0 - yy - zz, xy - wz, xz + wy,
-            xy + wz, 1.0 - xx - zz, yz - wx,
-            xz - wy, yz + wx, 1.0 - xx - yy)
-
-
-def _r_to_euler(r00, r10, r20, r21, r22):
-    phi = _atan2(r21, r22)
-    theta = _atan2(-r20, _hypot(r00, r10))
-    psi = _atan2(r10, r00)
-    if phi == -PI:
-        phi = PI
-    if psi == -PI:
-        psi = PI
-    return phi, theta, psi
+def _quat_to_r(x, y, z, w, what):
+    """Rotation matrix entries (row-major tuple of 9) of a quaternion, normalised."""
+    return _r_of_quat(x, y, z, w, _checked_norm2(x, y, z, w, what))
 
 
 def quaternion_to_euler(x, y, z, w):
@@ -334,25 +311,15 @@ def body_rates_to_euler_rates(phi, theta, p, q, r):
     return _body_to_euler(_cos(phi), _sin(phi), _cos(theta), _sin(theta), p, q, r)
 
 
+def _gimbal_error(ct):
+    return MessageError(f'Euler rates undefined at the gimbal singularity: cos(theta) = {ct:g} '
+                        '(|theta| = 90 deg)')
+
+
 def _body_to_euler(cf, sf, ct, st, p, q, r):
     if -GIMBAL_EPS < ct < GIMBAL_EPS:
-        raise MessageError(f'Euler rates undefined at the gimbal singularity: cos(theta) = {ct:g} '
-                           '(|theta| = 90 deg)')
+        raise _gimbal_error(ct)
     return _euler_rates(cf, sf, ct, st, p, q, r)
-
-
-def _euler_rates(cf, sf, ct, st, p, q, r):
-    """(phidot, thetadot, psidot) of body rates; ct checked by the caller."""
-    a = (q * sf + r * cf) / ct
-    return p + a * st, q * cf - r * sf, a
-
-
-def _world_velocity(r, u, v, w):
-    """R (u, v, w): world velocity of a body velocity, R the row-major 9 entries."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    return (r00 * u + r01 * v + r02 * w,
-            r10 * u + r11 * v + r12 * w,
-            r20 * u + r21 * v + r22 * w)
 
 
 # --- state <-> Odometry ------------------------------------------------------------------
@@ -378,29 +345,17 @@ def state_to_odometry(x12, stamp_ns: int, child_frame: str = BODY_FRAME) -> Odom
 
 def _odometry_values(x12):
     """(position xyz, quaternion xyzw, twist linear xyz, twist angular xyz) of a state: the
-    13 Odometry fields state_to_odometry (and wire.encode_odometry) write."""
-    (x, vx, y, vy, z, vz, phi, dphi, theta, dtheta, psi, dpsi) = _floats(x12, 12, 'state x12')
-    qx, qy, qz, qw = _quat(phi, theta, psi)
-    # The twist is computed from the rotation of the quaternion exactly as stored (R from
-    # the rounded quaternion, the Euler angles odometry_to_state will recover from it), so
-    # the message is self-consistent and decoding inverts encoding to rounding error even
-    # near theta = 89 deg, where the Euler-rate map amplifies a 1e-16 angle change ~3000x.
-    # Only on the principal branch away from the singularity (cos(theta) > 1e-3, where the
-    # recovered angles differ from the given ones by < 1e-13 rad); otherwise (|theta| >= 90
-    # deg, or within 0.06 deg of it) the given angles define the body rates.
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_to_r(qx, qy, qz, qw, 'state angles')
-    if _cos(theta) > 1e-3:
-        phi, theta, _ = _r_to_euler(r00, r10, r20, r21, r22)
-    cf, sf = _cos(phi), _sin(phi)
-    ct, st = _cos(theta), _sin(theta)
-    return (x, y, z, qx, qy, qz, qw,
-            # R^T v_world: rows of R^T are the columns of R
-            r00 * vx + r10 * vy + r20 * vz,
-            r01 * vx + r11 * vy + r21 * vz,
-            r02 * vx + r12 * vy + r22 * vz,
-            dphi - dpsi * st,
-            dtheta * cf + dpsi * ct * sf,
-            dpsi * ct * cf - dtheta * sf)
+    13 Odometry fields state_to_odometry (and wire.encode_odometry) write.
+
+    The twist is computed from the rotation of the quaternion exactly as stored (R from
+    the rounded quaternion, the Euler angles odometry_to_state will recover from it), so
+    the message is self-consistent and decoding inverts encoding to rounding error even
+    near theta = 89 deg, where the Euler-rate map amplifies a 1e-16 angle change ~3000x.
+    Only on the principal branch away from the singularity (cos(theta) > 1e-3, where the
+    recovered angles differ from the given ones by < 1e-13 rad); otherwise (|theta| >= 90
+    deg, or within 0.06 deg of it) the given angles define the body rates
+    (rotations.odometry_fields)."""
+    return R.odometry_fields(*_floats(x12, 12, 'state x12'))
 
 
 def odometry_to_state(msg) -> np.ndarray:
@@ -424,14 +379,11 @@ def _state_of_odometry_values(vals):
     s = sum(vals)
     if not _isfinite(s):
         _bad_values(vals, 'Odometry [position, orientation, twist.linear, twist.angular]')
-    x, y, z, qx, qy, qz, qw, u, v, w, pr, qr, rr = vals
-    r = _quat_to_r(qx, qy, qz, qw, 'Odometry orientation')
-    phi, theta, psi = _r_to_euler(r[0], r[3], r[6], r[7], r[8])
-    cf, sf = _cos(phi), _sin(phi)
-    ct, st = _cos(theta), _sin(theta)
-    dphi, dtheta, dpsi = _body_to_euler(cf, sf, ct, st, pr, qr, rr)
-    vx, vy, vz = _world_velocity(r, u, v, w)
-    return np.array((x, vx, y, vy, z, vz, phi, dphi, theta, dtheta, psi, dpsi))
+    n2 = _checked_norm2(vals[3], vals[4], vals[5], vals[6], 'Odometry orientation')
+    ct, state = R.state_of_odometry_fields(*map(float, vals), n2, GIMBAL_EPS)
+    if -GIMBAL_EPS < ct < GIMBAL_EPS:
+        raise _gimbal_error(ct)
+    return np.array(state)
 
 
 # --- measurement -------------------------------------------------------------------------
@@ -456,11 +408,16 @@ def measurement_to_msg(y6, stamp_ns: int, variances6) -> PoseWithCovarianceStamp
 def _measurement_values(y6, variances6):
     """((position xyz, quaternion xyzw), the 6 variances) measurement_to_msg writes."""
     x, y, z, phi, theta, psi = _floats(y6, 6, 'measurement y6')
+    return (x, y, z) + _quat(phi, theta, psi), _checked_variances(variances6)
+
+
+def _checked_variances(variances6):
+    """The 6 measurement variances as floats, MessageError unless finite and >= 0."""
     var = _floats(variances6, 6, 'measurement variances6')
     for i, v in enumerate(var):
         if v < 0.0:
             raise MessageError(f'measurement variances6: element {i} is negative ({v})')
-    return (x, y, z) + _quat(phi, theta, psi), var
+    return var
 
 
 def msg_to_measurement(msg) -> np.ndarray:
@@ -480,8 +437,8 @@ def _measurement_of_pose_values(vals):
     """msg_to_measurement of the 7 pose fields (position xyz, orientation xyzw)."""
     if not _isfinite(sum(vals)):
         _bad_values(vals, 'measurement [position, orientation]')
-    r = _quat_to_r(vals[3], vals[4], vals[5], vals[6], 'measurement orientation')
-    phi, theta, psi = _r_to_euler(r[0], r[3], r[6], r[7], r[8])
+    n2 = _checked_norm2(vals[3], vals[4], vals[5], vals[6], 'measurement orientation')
+    phi, theta, psi = R.euler_of_quaternion(*map(float, vals[3:7]), n2)
     return np.array((vals[0], vals[1], vals[2], phi, theta, psi))
 
 

@@ -474,9 +474,10 @@ def spin(node_factory, argv=None):
 
 
 def spin_nodes(factories, argv=None, exit_with=()):
-    """Create the nodes (one factory each, in start order) and spin them on one executor until
-    each has finished (a finished node is destroyed at once, the others go on), until one in
-    `exit_with` has, or until SIGINT/SIGTERM; clean up always. The nodes' last words
+    """Load the compiled kernels, create the nodes (one factory each, in start order) and
+    spin them on one executor until each has finished (a finished node is destroyed at once,
+    the others go on), until one in `exit_with` has, or until SIGINT/SIGTERM; clean up
+    always. The nodes' last words
     (on_shutdown) run in reverse start order, so producers stop before the recorder.
 
     The signals only set a flag the loop checks between batches of callbacks (every 50 ms),
@@ -485,9 +486,15 @@ def spin_nodes(factories, argv=None, exit_with=()):
     import signal
 
     from rclpy.signals import SignalHandlerOptions
+
+    from .jit import warm
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
+    # Every compiled kernel loaded before the node exists (docs/performance.md "The cache"):
+    # numba's first load costs about 0.3 s and each kernel's a few ms, which in realtime
+    # would be steps missed at the start of the flight.
+    warm(out=None)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     executor = None

@@ -31,6 +31,7 @@ import numpy as np
 
 from . import convert as _c
 from .convert import MessageError, _floats, _split_ns
+from .rotations import world_velocity
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
 __all__ = [
@@ -423,7 +424,7 @@ def _many_odometry(cols):
     if ((-eps < ct) & (ct < eps)).any():
         return None
     dphi, dtheta, dpsi = _c._euler_rates(cf, sf, ct, st, pr, qr, rr)
-    vx, vy, vz = _c._world_velocity(r, u, v, w)
+    vx, vy, vz = world_velocity(*r, u, v, w)
     return np.column_stack((x, vx, y, vy, z, vz, phi, dphi, theta, dtheta, psi, dpsi))
 
 

@@ -35,6 +35,8 @@ import math
 import numpy as np
 
 from quad_msgs_py.parameters import LiveChangeRefused, apply_live_settings
+from quad_plant.dynamics import model_vector
+from quad_plant.mixing import commanded_gyro_speed
 
 
 class ObserverInputError(ValueError):
@@ -55,30 +57,14 @@ def check_vector(name: str, value, size: int) -> np.ndarray:
 class CommandedGyroSpeed:
     """Omega = O1 - O2 + O3 - O4 of the rotor speeds that realise U1..U4:
     ``quad_plant.mixing.gyro_speed(unmix(U, p))`` with the same floating-point operations in
-    the same order (bit for bit), without the small arrays: for the observers' hot paths."""
+    the same order (bit for bit), without the small arrays: the kernel
+    ``quad_plant.mixing.commanded_gyro_speed`` for the observers' Python paths."""
 
     def __init__(self, p):
-        self.four_b = 4.0 * p.b
-        self.four_d = 4.0 * p.d
-        self.two_b = 2.0 * p.b
-        self.lo = p.rotor_speed_min ** 2
-        self.hi = p.rotor_speed_max ** 2
+        self.model = model_vector(p)
 
     def __call__(self, U1: float, U2: float, U3: float, U4: float) -> float:
-        quarter = U1 / self.four_b
-        yaw = U4 / self.four_d
-        roll, pitch = U2 / self.two_b, U3 / self.two_b
-        lo, hi = self.lo, self.hi
-        # Omega_i^2 (unmix), then np.clip(., lo, hi) (a nan stays nan) and sqrt (exact rounding)
-        s1 = quarter - pitch - yaw
-        s2 = quarter - roll + yaw
-        s3 = quarter + pitch - yaw
-        s4 = quarter + roll + yaw
-        o1 = math.sqrt(hi if s1 > hi else (lo if s1 < lo else s1))
-        o2 = math.sqrt(hi if s2 > hi else (lo if s2 < lo else s2))
-        o3 = math.sqrt(hi if s3 > hi else (lo if s3 < lo else s3))
-        o4 = math.sqrt(hi if s4 > hi else (lo if s4 < lo else s4))
-        return o1 - o2 + o3 - o4                     # gyro_speed
+        return commanded_gyro_speed(U1, U2, U3, U4, self.model)
 
 
 def config_numbers(config: dict, key: str, size: int | None = None, *, positive=False,

@@ -142,7 +142,9 @@ class ObserverHost:
         events = [(kind, detail) if kind in self.event_kinds else ('observer', f'{kind}: {detail}')
                   for kind, detail in drained_events(self.core)]
         estimate = np.asarray(estimate, dtype=float)
-        if estimate.shape != (12,) or not np.all(np.isfinite(estimate)):
+        # finite: a finite sum proves it (NaN and inf propagate); else check each value
+        if estimate.shape != (12,) or not (math.isfinite(sum(estimate.tolist()))
+                                           or bool(np.all(np.isfinite(estimate)))):
             return HostStep(k, None, events, [*guard, ('nan', (
                 f'step {k}: the observer returned a non-finite or mis-sized estimate '
                 f'{estimate.tolist()}; not published'))])

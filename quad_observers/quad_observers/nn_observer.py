@@ -31,6 +31,9 @@ max(|[W_i0 b_i0]|_F, 1) around its loaded value, g_hat is clamped per channel to
 `max_output`; both counted in diagnostics(). A non-finite g_hat, estimate or weight after a
 step restores the last good weights bit for bit, reports a 'nan' event and publishes the
 estimate propagated without the network.
+
+The step is one compiled kernel, :func:`quad_observers.nn_kernels.observer_step`; this
+module keeps the configuration, the weights' layout and the rare paths.
 """
 from __future__ import annotations
 
@@ -39,12 +42,14 @@ import math
 import numpy as np
 
 from quad_plant.angles import wrap_angle_error
-from quad_plant.dynamics import MEASURED_INDICES, RATE_INDICES, accelerations
+from quad_plant.dynamics import MEASURED_INDICES, RATE_INDICES, accelerations, model_vector
 from quad_plant.mixing import gyro_speed, unmix
 from quad_plant.params import random_stream, vehicle_params
 
-from .base import CommandedGyroSpeed, Observer, config_numbers
+from . import nn_kernels
+from .base import Observer, config_numbers
 from .nn import Layer, Network
+from .nn_kernels import observer_step
 from .search import POSITION_ANGLE, SearchParam
 from .weights import load_network
 
@@ -55,6 +60,9 @@ INPUT_SETS = {
     'controls': ('U1', 'U2', 'U3', 'U4'),
 }
 MODEL_PRIORS = ('none', 'nominal')
+_INPUT_SET_CODES = {'paper': nn_kernels.INPUT_PAPER, 'state': nn_kernels.INPUT_STATE,
+                    'controls': nn_kernels.INPUT_CONTROLS}
+_PRIOR_CODES = {'none': nn_kernels.PRIOR_NONE, 'nominal': nn_kernels.PRIOR_NOMINAL}
 _QUIET = np.errstate(all='ignore')
 OUTPUT_NAMES = ('xddot', 'yddot', 'zddot', 'phiddot', 'thetaddot', 'psiddot')
 
@@ -109,13 +117,12 @@ def nominal_accelerations(x_hat, u, model) -> np.ndarray:
 class NeuralLuenbergerObserver(Observer):
     """Eq. (10) with a network of `hidden_sizes`; MLNN and SHLNN differ only in configuration.
 
-    The per-step kernel (issue 12) gives the numbers of the plain formulation (Network.forward
-    / backward, one numpy expression per equation) bit for bit, with fewer numpy calls: the
-    weights live in one flat vector theta = [W_1, b_1, ..., W_L, b_L] that the layers' W and b
-    are views of (updated in place), so eq. (16) and the drift of every layer are a few
-    operations on theta; the activations, their 1 - z and the gradients have preallocated
-    buffers; eq. (10) is evaluated per channel in Python floats. A layer whose W or b was
-    rebound (or a new network) is packed anew before the next step.
+    The step is one call of the compiled kernel nn_kernels.observer_step (issue 23), which
+    updates the estimate self.x and the weights in place: the weights live in one flat vector
+    theta = [W_1, ..., W_L, b_1, ..., b_L] that the layers' W and b are views of, beside the
+    initial weights and the last good snapshot; the work buffers are preallocated. A layer
+    whose W or b was rebound (or a new network of the same layout) is packed anew before the
+    next step.
     """
 
     #: Name of the network entry in a weights file: '<kind>/<input_set>/<model_prior>'.
@@ -177,17 +184,31 @@ class NeuralLuenbergerObserver(Observer):
             self.network = loaded.network
             self.input_mean, self.input_scale = loaded.input_mean, loaded.input_scale
             self.weights_info = {'source': str(loaded.path), 'sha256': loaded.sha256}
+        network_sizes = self.network.sizes
+        if network_sizes[0] != sizes[0] or network_sizes[-1] != 6:
+            raise ValueError(f'{name}: a network of layer sizes {network_sizes} for the input '
+                             f'set {self.input_set!r} ({sizes[0]} inputs) and 6 outputs')
         self.initial = self.network.copy()
         self.__dict__.update(self._live_settings(config))
-        self.good = self.network
         self.x = np.zeros(12)
         self.counts = {'projections': 0, 'output_clamps': 0, 'nan_resets': 0}
         self.last_error_norm = 0.0
-        # constants of the step kernel
-        self._gyro_speed = CommandedGyroSpeed(self.model)
-        self._initial_theta = _flatten(self.initial)[0]
-        self._initial_finite = bool(np.all(np.isfinite(self._initial_theta)))
+        # the step kernel's arrays (nn_kernels module docstring): the rows theta, initial
+        # weights and last good snapshot; the layer sizes; the output and scratch vector
+        initial_theta, self._shapes = _flatten(self.initial)
+        self._weights = np.array([initial_theta, initial_theta, initial_theta])
+        self._theta, self._snapshot = self._weights[0], self._weights[2]
+        self._sizes = np.array(network_sizes, dtype=np.int64)
+        self._work = np.zeros(nn_kernels.work_size(self._sizes, len(initial_theta)))
+        _, self._raw_input, values, _, _ = nn_kernels.work_views(self._work, self._sizes,
+                                                                 len(initial_theta))
+        self._output = values[-6:]
+        self._normalisation = np.array([self.input_mean, self.input_scale], dtype=float)
+        self._model = np.array(model_vector(self.model))   # writable: numba takes it faster
+        self._input_set_code = _INPUT_SET_CODES[self.input_set]
+        self._prior_code = _PRIOR_CODES[self.model_prior]
         self._pack(self.network)
+        self._bind_kernel()
 
     def _live_settings(self, config: dict) -> dict:
         """The observer's gains from its configuration, validated: F_M and what depends on
@@ -199,7 +220,7 @@ class NeuralLuenbergerObserver(Observer):
         scale = config_numbers(config, 'rate_scale', nonnegative=True)
         max_drift = config_numbers(config, 'max_weight_drift', positive=True)
         max_output = np.array(config_numbers(config, 'max_output', 6, positive=True))
-        return {
+        values = {
             'poles': poles, 'A': A, 'B': B, 'C': C, 'F': F, 'S': S,
             'adapt': bool(config['adapt']),
             'beta': scale * config_numbers(config, 'learning_rate_hidden', nonnegative=True),
@@ -211,22 +232,31 @@ class NeuralLuenbergerObserver(Observer):
             'max_output': max_output,
             'radius': [max_drift * max(1.0, _layer_norm(layer.W, layer.b))
                        for layer in self.initial.layers],
-            # constants of the step kernel
-            '_max_output': max_output.tolist(),
-            '_f1': [float(F[2 * i, i]) for i in range(6)],       # F_M: 2 omega_i
-            '_f2': [float(F[2 * i + 1, i]) for i in range(6)],   # F_M: omega_i^2
-            '_S_T': S.T,
         }
+        # the step kernel's settings vector, and views of its parts
+        settings = nn_kernels.pack_settings(
+            values['adapt'], values['beta'], values['eta'], values['k_e'], values['xi'],
+            values['bias_uses_output_norm'], [F[2 * i, i] for i in range(6)],
+            [F[2 * i + 1, i] for i in range(6)], max_output, S, values['radius'])
+        values.update({
+            '_settings': settings,
+            '_f1': settings[nn_kernels.F1:nn_kernels.F1 + 6],          # F_M: 2 omega_i
+            '_f2': settings[nn_kernels.F2:nn_kernels.F2 + 6],          # F_M: omega_i^2
+            '_max_output': settings[nn_kernels.MAX_OUTPUT:nn_kernels.MAX_OUTPUT + 6],
+            '_S_T': settings[nn_kernels.SENSITIVITY_T:
+                             nn_kernels.SENSITIVITY_T + 36].reshape(6, 6),     # S^T
+        })
+        return values
 
     # -- the last good weights ---------------------------------------------------------------
     @property
     def good(self) -> Network:
         """The last good weights (a copy): what a non-finite step restores."""
-        return _unflatten(*self._good)
+        return _unflatten(self._snapshot, self._shapes)
 
     @good.setter
     def good(self, network: Network) -> None:
-        self._good = _flatten(network)
+        np.copyto(self._snapshot, self._flat_weights(network))
 
     @property
     def last_network_output(self) -> np.ndarray:
@@ -236,63 +266,34 @@ class NeuralLuenbergerObserver(Observer):
         non-finite step, whose estimate is propagated without the network."""
         return np.clip(self._output, -self.max_output, self.max_output)
 
+    @property
+    def last_raw_input(self) -> np.ndarray:
+        """The unnormalised network input z_0 of the last step (a copy; offline training
+        collects it: quad_bringup.engine.train)."""
+        return self._raw_input.copy()
+
     # -- the observer interface --------------------------------------------------------------
     def _reset(self, y0, u0):
         self.x = np.zeros(12)
         self.x[list(MEASURED_INDICES)] = y0
 
     def _step(self, y, u_prev, dt):
-        return self._guarded_step(y, u_prev, dt)
-
-    @_QUIET                                      # non-finite values are caught below
-    def _guarded_step(self, y, u_prev, dt):
         if not self._is_packed():
             self._pack(self.network)
-        xs = self.x.tolist()
-        ys = y.tolist()
-        e = [ys[0] - xs[0], ys[1] - xs[2], ys[2] - xs[4], ys[3] - xs[6], ys[4] - xs[8],
-             wrap_angle_error(ys[5] - xs[10])]             # e_y = y - C_M x_hat, psi wrapped
-        e_y = np.array(e)
-        error_norm = math.sqrt(e_y.dot(e_y))                # |e_y| (np.linalg.norm)
-        self.last_error_norm = error_norm
-        self.last_raw_input = network_input(self.input_set, self.x, u_prev, e_y)
-        z0 = self._z[0]
-        np.subtract(self.last_raw_input, self.input_mean, out=z0)
-        np.divide(z0, self.input_scale, out=z0)
-        g_net = self._forward()
-        # g_hat clamped per channel to max_output (a nan counts as clamped, as np.clip gives)
-        g_hat = g_net.tolist()
-        g_finite = True
-        for g, m in zip(g_hat, self._max_output):
-            if not -m <= g <= m:
-                self.counts['output_clamps'] += 1
-                g_finite = bool(np.all(np.isfinite(g_net)))
-                g_hat = np.clip(g_net, -self.max_output, self.max_output).tolist()
-                break
-        if self.model_prior == 'nominal':                 # + f_nom(x_hat, u)
-            U1, U2, U3, U4 = u_prev.tolist()
-            nominal = accelerations(xs, U1, U2, U3, U4, self._gyro_speed(U1, U2, U3, U4),
-                                    self.model)
-            g_hat = [g + a for g, a in zip(g_hat, nominal)]
-        # eq. (10): x_hat + dt (A_M x_hat + B_M g_hat + F_M e_y); per channel i the position
-        # row gets the rate and 2 omega_i e_i, the rate row g_hat_i and omega_i^2 e_i
-        new = []
-        for position, rate, error, g, f1, f2 in zip(xs[0::2], xs[1::2], e, g_hat, self._f1,
-                                                    self._f2):
-            new += (position + dt * (rate + f1 * error), rate + dt * (g + f2 * error))
-        x_new = np.array(new)
-        weights_finite = False               # proven by the drift check of an adapting step
-        if self.adapt and g_finite:
-            weights_finite = self._adapt(e_y, error_norm, dt)
-        if not (_all_finite(new) and g_finite and (weights_finite or self._weights_finite())):
+        finite, clamped, projections, self.last_error_norm = observer_step(
+            self.x, y, u_prev, dt, *self._kernel_arguments)
+        if clamped:
+            self.counts['output_clamps'] += 1
+        if projections:
+            self.counts['projections'] += projections
+        if not finite:
             return self._recover(y, u_prev, dt)
-        self.x = x_new
-        good_theta, good_shapes = self._good
-        if good_shapes is self._shapes:
-            np.copyto(good_theta, self._theta)
-        else:
-            self._good = (self._theta.copy(), self._shapes)
-        return x_new.copy()
+        return self.x.copy()                         # (the kernel updated self.x in place)
+
+    def reconfigure(self, changes: dict) -> None:
+        """Observer.reconfigure, then the step kernel bound to the new settings."""
+        super().reconfigure(changes)
+        self._bind_kernel()
 
     def diagnostics(self) -> dict:
         values = dict(self.counts)
@@ -312,171 +313,48 @@ class NeuralLuenbergerObserver(Observer):
         """Plain back-propagated dJ/dW_i, dJ/db_i of eq. (14)-(15) (before the scaling of (16))."""
         return self.network.backward(activations, self.output_gradient(e_y))
 
-    # -- the step kernel -----------------------------------------------------------------------
-    def _pack(self, network: Network) -> None:
-        """theta = [W_1, ..., W_L, b_1, ..., b_L] (a copy); the layers' W, b become views of
-        it. Buffers for the activations and the gradient (the same layout as theta)."""
+    # -- the step kernel's layout --------------------------------------------------------------
+    def _flat_weights(self, network: Network) -> np.ndarray:
+        """[W_1, ..., W_L, b_1, ..., b_L] of `network` (a new vector) in theta's layout."""
         theta, shapes = _flatten(network)
-        self._theta, self._shapes = theta, shapes
-        if self._good[1] == shapes:                  # the snapshot is copied in place
-            self._good = (self._good[0], shapes)
-        self._array_sizes = np.array([math.prod(shape) for shape in shapes], dtype=np.intp)
+        if shapes != self._shapes:
+            raise ValueError(f'a network of the weight shapes {shapes}; the observer\'s are '
+                             f'{self._shapes}')
+        return theta
+
+    def _pack(self, network: Network) -> None:
+        """`network`'s weights into theta; its layers' W, b become views of theta."""
+        np.copyto(self._theta, self._flat_weights(network))
         layers = network.layers
-        L = len(layers)
-        views = _views(theta, shapes)
-        for layer, W, b in zip(layers, views[:L], views[L:]):
+        views = _views(self._theta, self._shapes)
+        for layer, W, b in zip(layers, views[:len(layers)], views[len(layers):]):
             layer.W, layer.b = W, b
-        self._packed = (network, list(layers), [(layer.W, layer.b) for layer in layers])
-        self._W = [layer.W for layer in layers]
-        self._WT = [W.T for W in self._W]
-        self._W_flat = [W.reshape(-1) for W in self._W]
-        self._b = [layer.b for layer in layers]
-        sizes = network.sizes
-        # z_0 .. z_{L-1} (each layer's input) in one vector, 1 - z of the hidden ones in another
-        activations = np.zeros(sum(sizes[:-1]))
-        self._z = _views(activations, [(n,) for n in sizes[:-1]])
-        self._hidden_z = activations[sizes[0]:]
-        self._hidden_ones = np.ones(len(self._hidden_z))
-        self._one_minus_z_all = np.zeros(len(self._hidden_z))
-        self._one_minus_z = [None] + _views(self._one_minus_z_all, [(n,) for n in sizes[1:-1]])
-        # per hidden layer: a = W z + b and the sigmoid's [min(a, 0), -|a|] (one np.exp);
-        # the constants 0, -1, 1 as arrays (a Python scalar operand costs a conversion per call)
-        self._layer_work = []
-        for i, n in enumerate(sizes[1:-1]):
-            both = np.zeros(2 * n)
-            self._layer_work.append((self._WT[i], self._b[i], np.zeros(n), both, both[:n],
-                                     both[n:], self._z[i + 1], np.zeros(n), np.full(n, -1.0),
-                                     np.ones(n)))
-        self._output = np.zeros(sizes[-1])
-        # the gradient [dJ/dW_1, ..., dJ/dW_L, dJ/db_1, ..., dJ/db_L], dJ/db_i = delta_i (the
-        # deltas live there); dJ/dW_i = outer(delta_i, z_{i-1}) for all layers at once: the
-        # (delta, z) index of every weight
-        self._gradient = np.zeros(len(theta))
-        weight_count = sum(W.size for W in self._W)
-        self._grad_W_all = self._gradient[:weight_count]
-        self._delta_all = self._gradient[weight_count:]
-        self._delta = _views(self._delta_all, shapes[L:])
-        delta_index, z_index = [], []
-        delta_start = z_start = 0
-        for W in self._W:
-            rows, cols = np.indices(W.shape)
-            delta_index.append(delta_start + rows.ravel())
-            z_index.append(z_start + cols.ravel())
-            delta_start += W.shape[0]
-            z_start += W.shape[1]
-        self._outer_delta_index = np.concatenate(delta_index).astype(np.intp)
-        self._outer_z_index = np.concatenate(z_index).astype(np.intp)
-        self._activations = activations
-        self._outer_work = (np.zeros(weight_count), np.zeros(weight_count))
-        # eq. (14) from the output layer down: delta_{i-1} = (delta_i W_i) z_{i-1} (1 - z_{i-1})
-        self._backward_plan = [(self._delta[i], self._W[i], self._delta[i - 1], self._z[i],
-                                self._one_minus_z[i]) for i in range(L - 1, 0, -1)]
-        self._step_work = np.zeros(len(theta))
-        self._decay_work = np.zeros(len(theta))
+        self._packed = tuple((layer.W, layer.b) for layer in layers)
+
+    def _bind_kernel(self) -> None:
+        """The step kernel's arguments after (x, y, u, dt), with the live settings (renewed
+        by reconfigure)."""
+        self._kernel_arguments = (self._weights, self._sizes, self._input_set_code,
+                                  self._prior_code, self._normalisation, self._settings,
+                                  self._model, self._work)
 
     def _is_packed(self) -> bool:
-        """The network is still the packed one: same object, same layers, same W and b."""
-        network, layers, arrays = self._packed
-        if self.network is not network or len(network.layers) != len(layers):
+        """The network's layers still hold the views of theta (no W or b rebound, no other
+        network or layer with other arrays)."""
+        layers = self.network.layers
+        if len(layers) != len(self._packed):
             return False
-        for layer, packed, (W, b) in zip(network.layers, layers, arrays):
-            if layer is not packed or layer.W is not W or layer.b is not b:
+        for layer, (W, b) in zip(layers, self._packed):
+            if layer.W is not W or layer.b is not b:
                 return False
         return True
 
-    def _forward(self) -> np.ndarray:
-        """Network.forward on self._z[0], bit for bit: z_i = sigma(W_i z_{i-1} + b_i) (eq. 7)
-        into self._z[i], returns g = W_L z_{L-1} + b_L (a buffer)."""
-        z = self._z[0]
-        for WT, b, a, both, low, high, z_next, zeros, minus_ones, ones in self._layer_work:
-            np.matmul(z, WT, out=a)
-            np.add(a, b, out=a)
-            # nn.sigmoid's two-sided form: exp(min(a, 0)) / (1 + exp(-|a|)), i.e.
-            # 1 / (1 + exp(-|a|)) for a >= 0 and exp(-|a|) / (1 + exp(-|a|)) below
-            np.minimum(a, zeros, out=low)
-            np.copysign(a, minus_ones, out=high)
-            np.exp(both, out=both)
-            np.add(high, ones, out=high)
-            np.divide(low, high, out=z_next)
-            z = z_next
-        g = self._output
-        np.matmul(z, self._WT[-1], out=g)
-        np.add(g, self._b[-1], out=g)
-        return g
-
-    def _backward(self, e_y) -> None:
-        """self.gradients(...) of the activations of the last _forward into self._gradient."""
-        np.matmul(self._S_T, e_y, out=self._delta[-1])             # dJ/dg_hat, eq. (15)
-        np.subtract(self._hidden_ones, self._hidden_z, out=self._one_minus_z_all)
-        for delta, W, below, z_in, one_minus_z in self._backward_plan:
-            np.matmul(delta, W, out=below)
-            np.multiply(below, z_in, out=below)
-            np.multiply(below, one_minus_z, out=below)              # sigma' = z (1 - z)
-        # dJ/dW_i = delta_i z_{i-1}^T (np.outer's products), every layer in one product
-        deltas, inputs = self._outer_work
-        self._delta_all.take(self._outer_delta_index, out=deltas, mode='clip')
-        self._activations.take(self._outer_z_index, out=inputs, mode='clip')
-        np.multiply(deltas, inputs, out=self._grad_W_all)
-
-    def _adapt(self, e_y, error_norm, dt) -> bool:
-        """Eq. (16) for every layer, then the projection onto each layer's drift ball;
-        True if that proved every weight finite."""
-        L = len(self._W)
-        # |W_j|_F + xi for j >= 2 (the rates never use |W_1|)
-        norms = [None] + [math.sqrt(W.dot(W)) + self.xi for W in self._W_flat[1:]]
-        leak = self.k_e * error_norm                                     # e-modification K |e|
-        output_bias = self._b[-1]
-        output_bias_norm = math.sqrt(output_bias.dot(output_bias)) \
-            if self.bias_uses_output_norm else 1.0
-        self._backward(e_y)
-        rates_W, rates_b = [], []
-        for i in range(L):
-            if i == L - 1:                                           # output layer
-                rate_W = rate_b = self.eta
-            else:
-                rate_W = self.beta / math.prod(norms[i + 1:L - 1])
-                rate_b = self.beta * output_bias_norm / math.prod(norms[i + 1:L])
-            rates_W.append(-rate_W)
-            rates_b.append(-rate_b)
-        negative_rates = rates_W + rates_b                          # theta's order
-        # W_i + dt (-rate_i dJ/dW_i - K |e| W_i) (and b_i), eq. (16), all layers at once
-        theta, step, decay = self._theta, self._step_work, self._decay_work
-        np.multiply(np.array(negative_rates).repeat(self._array_sizes), self._gradient, out=step)
-        np.multiply(theta, leak, out=decay)
-        np.subtract(step, decay, out=step)
-        np.multiply(step, dt, out=step)
-        np.add(theta, step, out=theta)
-        return self._project()
-
-    def _project(self) -> bool:
-        """Each layer back onto |[W_i b_i] - [W_i0 b_i0]|_F <= radius_i. The total drift
-        (one dot product) well inside the smallest ball proves no layer is outside (and, the
-        initial weights being finite, every weight finite: returns True); otherwise each
-        layer's drift is computed as _layer_norm does."""
-        drift = self._step_work
-        np.subtract(self._theta, self._initial_theta, out=drift)
-        # The rounding of either sum of squares is far below the 1e-9 margin.
-        if drift.dot(drift) <= min(self.radius) ** 2 * (1.0 - 1e-9):
-            return self._initial_finite
-        for i, layer in enumerate(self.network.layers):
-            start = self.initial.layers[i]
-            dW, db = layer.W - start.W, layer.b - start.b
-            layer_drift = _layer_norm(dW, db)
-            if layer_drift > self.radius[i]:
-                shrink = self.radius[i] / layer_drift
-                layer.W[...] = start.W + shrink * dW
-                layer.b[...] = start.b + shrink * db
-                self.counts['projections'] += 1
-        return False
-
-    def _weights_finite(self) -> bool:
-        theta = self._theta
-        return math.isfinite(theta.dot(theta)) or bool(np.all(np.isfinite(theta)))
-
+    @_QUIET
     def _recover(self, y, u_prev, dt):
         """Last good weights back; the estimate propagated by the Luenberger part alone."""
         self.network = self.good
         self._pack(self.network)
+        self._output[...] = 0.0                      # the estimate is made without the network
         self.counts['nan_resets'] += 1
         x = self.x if np.all(np.isfinite(self.x)) else self._from_measurement(y)
         e_y = output_error(y, x)
@@ -517,10 +395,6 @@ def _unflatten(theta, shapes) -> Network:
     arrays = _views(theta.copy(), shapes)
     L = len(arrays) // 2
     return Network([Layer(W, b) for W, b in zip(arrays[:L], arrays[L:])])
-
-
-def _all_finite(values) -> bool:
-    return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
 
 
 def _layer_norm(W, b) -> float:

@@ -18,7 +18,15 @@ import math
 
 import numpy as np
 
-__all__ = ['wrap_angle_error']
+from quad_msgs_py.jit import kernel
+
+__all__ = ['wrap_angle_error', 'wrap_angle_value']
+
+
+@kernel
+def wrap_angle_value(e):
+    """wrap_angle_error of one float, for the kernels (the same math: libm's atan2, sin, cos)."""
+    return math.atan2(math.sin(e), math.cos(e))
 
 
 def wrap_angle_error(e):
@@ -26,3 +34,8 @@ def wrap_angle_error(e):
     if isinstance(e, np.ndarray):
         return np.arctan2(np.sin(e), np.cos(e))
     return math.atan2(math.sin(e), math.cos(e))
+
+
+def warm_kernels() -> None:
+    """Compile (or load) this module's kernel."""
+    wrap_angle_value(0.5)

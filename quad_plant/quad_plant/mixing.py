@@ -10,10 +10,12 @@ The plant applies l*U2 and l*U3 as torques (see dynamics.py), so U2, U3 here are
 """
 from __future__ import annotations
 
-from math import sqrt
-
+import math
 import numpy as np
 
+from quad_msgs_py.jit import kernel
+
+from .dynamics import DRAG_D, ROTOR_MAX_SQ, ROTOR_MIN_SQ, THRUST_B, model_vector, warm_model
 from .params import VehicleParams
 
 
@@ -38,9 +40,15 @@ def mix(rotor_speeds, p: VehicleParams) -> np.ndarray:
 
 def mix_values(o1: float, o2: float, o3: float, o4: float, p: VehicleParams) -> tuple:
     """`mix` of four rotor speeds given as Python floats, as a tuple of floats (the same
-    operations in the same order, without numpy: the controller's hot path)."""
+    operations in the same order, without numpy: `mix_of`)."""
+    return mix_of(float(o1), float(o2), float(o3), float(o4), model_vector(p))
+
+
+@kernel
+def mix_of(o1, o2, o3, o4, model):
+    """U1..U4 of four rotor speeds (the kernels' mix; model: dynamics.model_vector)."""
     s1, s2, s3, s4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
-    b, d = p.b, p.d
+    b, d = model[THRUST_B], model[DRAG_D]
     return (b * (s1 + s2 + s3 + s4),
             b * (s4 - s2),
             b * (s3 - s1),
@@ -73,25 +81,62 @@ def unmix(U, p: VehicleParams) -> np.ndarray:
 
 
 def unmix_values(U1: float, U2: float, U3: float, U4: float, p: VehicleParams) -> tuple:
-    """`unmix` of U1..U4 given as Python floats, as a tuple of rotor speeds (the same
-    operations in the same order; math.sqrt and np.sqrt are both the correctly rounded
-    IEEE square root)."""
-    quarter = U1 / (4.0 * p.b)
-    yaw = U4 / (4.0 * p.d)
-    two_b = 2.0 * p.b
+    """`unmix` of U1..U4 given as Python floats, as a tuple of rotor speeds (`unmix_of`)."""
+    return unmix_of(float(U1), float(U2), float(U3), float(U4), model_vector(p))
+
+
+@kernel
+def unmix_of(U1, U2, U3, U4, model):
+    """The rotor speeds that realise U1..U4, Omega^2 clipped to the rotor speed limits (the
+    kernels' unmix; math.sqrt and np.sqrt are both the correctly rounded IEEE square root)."""
+    b, d = model[THRUST_B], model[DRAG_D]
+    quarter = U1 / (4.0 * b)
+    yaw = U4 / (4.0 * d)
+    two_b = 2.0 * b
     s1 = quarter - U3 / two_b - yaw
     s2 = quarter - U2 / two_b + yaw
     s3 = quarter + U3 / two_b - yaw
     s4 = quarter + U2 / two_b + yaw
-    lo, hi = p.rotor_speed_min ** 2, p.rotor_speed_max ** 2
-    return (sqrt(_clip(s1, lo, hi)), sqrt(_clip(s2, lo, hi)),
-            sqrt(_clip(s3, lo, hi)), sqrt(_clip(s4, lo, hi)))
+    lo, hi = model[ROTOR_MIN_SQ], model[ROTOR_MAX_SQ]
+    return (math.sqrt(clip_value(s1, lo, hi)), math.sqrt(clip_value(s2, lo, hi)),
+            math.sqrt(clip_value(s3, lo, hi)), math.sqrt(clip_value(s4, lo, hi)))
 
 
-def _clip(value: float, lo: float, hi: float) -> float:
+@kernel
+def clip_value(value, lo, hi):
     """np.clip of one float: NaN stays NaN; max with lo, then min with hi (a tie gives the
     bound)."""
     if value != value:
         return value
     value = value if value > lo else lo
     return value if value < hi else hi
+
+
+@kernel
+def commanded_gyro_speed(U1, U2, U3, U4, model):
+    """Omega = O1 - O2 + O3 - O4 of the rotor speeds that realise U1..U4, i.e.
+    gyro_speed(unmix(U, p)) with the same operations in the same order (a NaN Omega^2 is
+    clipped to the upper limit here, as the observers always did); model: `model_vector`."""
+    b, d = model[THRUST_B], model[DRAG_D]
+    quarter = U1 / (4.0 * b)
+    yaw = U4 / (4.0 * d)
+    roll, pitch = U2 / (2.0 * b), U3 / (2.0 * b)
+    lo, hi = model[ROTOR_MIN_SQ], model[ROTOR_MAX_SQ]
+    s1 = quarter - pitch - yaw
+    s2 = quarter - roll + yaw
+    s3 = quarter + pitch - yaw
+    s4 = quarter + roll + yaw
+    o1 = math.sqrt(hi if s1 > hi else (lo if s1 < lo else s1))
+    o2 = math.sqrt(hi if s2 > hi else (lo if s2 < lo else s2))
+    o3 = math.sqrt(hi if s3 > hi else (lo if s3 < lo else s3))
+    o4 = math.sqrt(hi if s4 > hi else (lo if s4 < lo else s4))
+    return o1 - o2 + o3 - o4
+
+
+def warm_kernels() -> None:
+    """Compile (or load) this module's kernels for the argument types the cores use."""
+    model = warm_model()
+    commanded_gyro_speed(1.0, 0.0, 0.0, 0.0, model)
+    mix_of(1.0, 1.0, 1.0, 1.0, model)
+    unmix_of(4.0, 0.0, 0.0, 0.0, model)
+    clip_value(0.5, 0.0, 1.0)

@@ -69,6 +69,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
+from quad_msgs_py.jit import kernel
+
 FT = 0.3048          # m per international foot
 KT = 0.514444        # m/s per knot (1852 m / 3600 s, rounded as in dryden.md)
 
@@ -80,6 +82,38 @@ LOW_ALTITUDE_CEILING_FT = 1000.0
 
 AXES = ('u', 'v', 'w')
 _SQRT3 = math.sqrt(3.0)
+
+#: The filter state of a gust as `gust_step` takes it: the transposed-direct-form-II
+#: states z of u (one), v and w (two each), in this order.
+FILTER_STATE_SIZE = 5
+
+
+@kernel
+def gust_step(normals, offset, filter_state, constants, wind):
+    """One step of the three forming filters: writes the gust velocity (east, north, up) of
+    the current step into wind (3,) and advances filter_state by one dt; normals[offset],
+    normals[offset + 1], normals[offset + 2] drive u, v, w. constants: b1, a1 of u; b1,
+    a1, b2, a2 of v and of w; sigma_u, sigma_v, sigma_w; the downwind and the lateral unit
+    vector's east and north components (DrydenGust._step_constants)."""
+    nu, nv, nw = normals[offset], normals[offset + 1], normals[offset + 2]
+    bu1, au1, bv1, av1, bv2, av2 = (constants[0], constants[1], constants[2], constants[3],
+                                    constants[4], constants[5])
+    bw1, aw1, bw2, aw2 = constants[6], constants[7], constants[8], constants[9]
+    su, sv, sw = constants[10], constants[11], constants[12]
+    de, dn, le, ln = constants[13], constants[14], constants[15], constants[16]
+    # Transposed direct form II, the exact operation order of scipy.signal.lfilter.
+    yu = filter_state[0]
+    filter_state[0] = nu * bu1 - yu * au1
+    yv = filter_state[1]
+    filter_state[1] = filter_state[2] + nv * bv1 - yv * av1
+    filter_state[2] = nv * bv2 - yv * av2
+    yw = filter_state[3]
+    filter_state[3] = filter_state[4] + nw * bw1 - yw * aw1
+    filter_state[4] = nw * bw2 - yw * aw2
+    u, v, w = su * yu, sv * yv, sw * yw
+    wind[0] = de * u + le * v
+    wind[1] = dn * u + ln * v
+    wind[2] = w
 
 
 @dataclass(frozen=True)
@@ -217,9 +251,16 @@ class DrydenGust:
     """MIL-F-8785C Dryden gust velocity, discretised exactly (ZOH), world frame ENU.
 
     ``step()`` returns the gust at t_k = k dt for k = 0, 1, 2, ... (the k-th call after
-    construction or ``reset()``) and advances the filter states by one dt.  Three standard
-    normals are drawn from ``rng`` per step, in one call; ``sample(n)`` draws the same
-    numbers in one (n, 3) call and returns exactly what n calls of ``step()`` would.
+    construction or ``reset()``) and advances the filter states by one dt (the kernel
+    `gust_step`).  Three standard normals of ``rng`` drive each step; ``sample(n)`` takes
+    the same numbers at once and returns exactly what n calls of ``step()`` would.
+
+    Draws: with ``prefetch_steps`` = 0 the normals are drawn from ``rng`` as they are used
+    (5 for a reset, 3 a step, 3 n a sample); with N > 0 they are drawn ahead in blocks of at
+    least 3 N (the plant's gust: one numpy call per N steps). The stream is the same either
+    way (a Generator's standard normals in one call are those of consecutive calls), so
+    every number is; only a caller that draws from the same ``rng`` itself between the
+    gust's draws must keep the default.
 
     Start: ``__init__`` and ``reset()`` draw the filter states from the *stationary*
     distribution of the discrete filters (the solution of the discrete Lyapunov equation),
@@ -234,7 +275,8 @@ class DrydenGust:
     """
 
     def __init__(self, params: DrydenParams, airspeed_mps: float, dt: float,
-                 rng: np.random.Generator, azimuth_rad: float = 0.0) -> None:
+                 rng: np.random.Generator, azimuth_rad: float = 0.0,
+                 prefetch_steps: int = 0) -> None:
         if not isinstance(params, DrydenParams):
             raise TypeError(f'params must be a DrydenParams, got {type(params).__name__}')
         airspeed_mps = float(airspeed_mps)
@@ -251,12 +293,19 @@ class DrydenGust:
                             f'(seed)), got {type(rng).__name__}')
         if not math.isfinite(azimuth_rad):
             raise ValueError(f'azimuth_rad must be finite, got {azimuth_rad!r}')
+        if isinstance(prefetch_steps, bool) or not isinstance(prefetch_steps, int) \
+                or prefetch_steps < 0:
+            raise ValueError(f'prefetch_steps must be an integer >= 0, got {prefetch_steps!r}')
 
         self._params = params
         self._airspeed_mps = airspeed_mps
         self._dt = dt
         self._azimuth_rad = azimuth_rad
         self._rng = rng
+        # The normals drawn from rng ahead of use (class docstring) and the next one's index.
+        self._prefetch = 3 * prefetch_steps
+        self._normals = np.empty(0)
+        self._cursor = 0
 
         self._sigma = params.sigma
         self._length = params.length_scales
@@ -285,10 +334,6 @@ class DrydenGust:
             self._state_factor.append(model.to_tdf2 @ sqrt_P)
             self._stationary_variance[index] = (self._sigma[index] ** 2
                                                 * (model.C @ P @ model.C.T).item())
-        # Plain-Python copies for the scalar step() (Python floats are faster than numpy
-        # scalars and round identically).
-        self._coefficient_lists = tuple((b.tolist(), a.tolist()) for b, a in self._filters)
-        self._sigma_tuple = tuple(self._sigma.tolist())
 
         # Rotation (u, v, w) -> ENU.  Downwind unit vector d = (-sin az, -cos az, 0);
         # lateral l = z_up x d = (cos az, -sin az, 0); w is up.
@@ -298,43 +343,53 @@ class DrydenGust:
         self._rotation = np.array([[-s, c, 0.0],
                                    [-c, -s, 0.0],
                                    [0.0, 0.0, 1.0]])   # columns: u, v, w directions in ENU
-        # step_values(): b1, a1 of u; b1, a1, b2, a2 of v and of w; sigma; the rotation.
-        (bu, au), (bv, av), (bw, aw) = self._coefficient_lists
-        self._step_constants = (bu[1], au[1], bv[1], av[1], bv[2], av[2],
-                                bw[1], aw[1], bw[2], aw[2], *self._sigma_tuple,
-                                *self._downwind, *self._lateral)
+        # gust_step's constants: b1, a1 of u; b1, a1, b2, a2 of v and of w; sigma; the rotation.
+        (bu, au), (bv, av), (bw, aw) = self._filters
+        self._step_constants = np.array([bu[1], au[1], bv[1], av[1], bv[2], av[2],
+                                         bw[1], aw[1], bw[2], aw[2], *self._sigma,
+                                         *self._downwind, *self._lateral])
+        self._filter_state = np.zeros(FILTER_STATE_SIZE)
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
     def reset(self) -> None:
         """Redraw the filter states from their stationary distribution (5 normals from rng)."""
-        draws = self._rng.standard_normal(5)
-        self._z_u = float((self._state_factor[0] @ draws[0:1])[0])
+        offset = self._take(5)
+        draws = self._normals[offset:offset + 5]
+        z_u = float((self._state_factor[0] @ draws[0:1])[0])
         zv = self._state_factor[1] @ draws[1:3]
         zw = self._state_factor[2] @ draws[3:5]
-        self._z_v0, self._z_v1 = float(zv[0]), float(zv[1])
-        self._z_w0, self._z_w1 = float(zw[0]), float(zw[1])
+        self._filter_state[:] = (z_u, float(zv[0]), float(zv[1]), float(zw[0]), float(zw[1]))
 
     def step(self) -> np.ndarray:
         """Gust velocity (east, north, up) in m/s at the current step; advance one dt."""
-        return np.array(self.step_values())
+        wind = np.empty(3)
+        gust_step(*self.next_step_inputs(), wind)
+        return wind
 
     def step_values(self) -> tuple:
-        """As `step`, as a tuple of three Python floats (the same numbers; no array is made)."""
-        nu, nv, nw = self._rng.standard_normal(3).tolist()
-        (bu1, au1, bv1, av1, bv2, av2, bw1, aw1, bw2, aw2,
-         su, sv, sw, de, dn, le, ln) = self._step_constants
-        # Transposed direct form II, the exact operation order of scipy.signal.lfilter.
-        yu = self._z_u
-        self._z_u = nu * bu1 - yu * au1
-        yv = self._z_v0
-        self._z_v0 = self._z_v1 + nv * bv1 - yv * av1
-        self._z_v1 = nv * bv2 - yv * av2
-        yw = self._z_w0
-        self._z_w0 = self._z_w1 + nw * bw1 - yw * aw1
-        self._z_w1 = nw * bw2 - yw * aw2
-        u, v, w = su * yu, sv * yv, sw * yw
-        return (de * u + le * v, dn * u + ln * v, w)
+        """As `step`, as a tuple of three Python floats (the same numbers)."""
+        return tuple(self.step().tolist())
+
+    def next_step_inputs(self) -> tuple:
+        """(normals, offset, filter_state, constants): the first arguments of `gust_step`
+        for the next step, its three normals now taken; for a kernel that advances the gust
+        itself (the plant's), and for `step`."""
+        offset = self._take(3)
+        return self._normals, offset, self._filter_state, self._step_constants
+
+    def _take(self, count: int) -> int:
+        """The index in self._normals of the next `count` normals of rng's stream, which are
+        now taken (drawn from rng first if need be; class docstring)."""
+        start = self._cursor
+        stop = start + count
+        if stop > self._normals.size:
+            rest = self._normals[start:]
+            fresh = self._rng.standard_normal(max(count - rest.size, self._prefetch))
+            self._normals = np.concatenate((rest, fresh)) if rest.size else fresh
+            start, stop = 0, count
+        self._cursor = stop
+        return start
 
     def sample(self, n: int) -> np.ndarray:
         """The next n gust velocities, shape (n, 3): exactly the values of n ``step()`` calls."""
@@ -346,15 +401,15 @@ class DrydenGust:
             # returns an uninitialised final state (scipy 1.17).
             return np.empty((0, 3))
         from scipy.signal import lfilter   # (here: scipy.signal costs 0.7 s to import)
-        normals = self._rng.standard_normal((n, 3))
+        offset = self._take(3 * n)
+        normals = self._normals[offset:offset + 3 * n].reshape(n, 3)
         (bu, au), (bv, av), (bw, aw) = self._filters
-        yu, zu = lfilter(bu, au, normals[:, 0], zi=np.array([self._z_u]))
-        yv, zv = lfilter(bv, av, normals[:, 1], zi=np.array([self._z_v0, self._z_v1]))
-        yw, zw = lfilter(bw, aw, normals[:, 2], zi=np.array([self._z_w0, self._z_w1]))
-        self._z_u = float(zu[0])
-        self._z_v0, self._z_v1 = float(zv[0]), float(zv[1])
-        self._z_w0, self._z_w1 = float(zw[0]), float(zw[1])
-        su, sv, sw = self._sigma_tuple
+        z = self._filter_state
+        yu, zu = lfilter(bu, au, normals[:, 0], zi=z[0:1].copy())
+        yv, zv = lfilter(bv, av, normals[:, 1], zi=z[1:3].copy())
+        yw, zw = lfilter(bw, aw, normals[:, 2], zi=z[3:5].copy())
+        z[:] = (float(zu[0]), float(zv[0]), float(zv[1]), float(zw[0]), float(zw[1]))
+        su, sv, sw = self._sigma.tolist()
         u, v, w = su * yu, sv * yv, sw * yw
         (de, dn), (le, ln) = self._downwind, self._lateral
         out = np.empty((n, 3))
@@ -446,3 +501,8 @@ class DrydenGust:
         return (f'DrydenGust(sigma={self._sigma.round(4).tolist()} m/s, '
                 f'L={self._length.round(3).tolist()} m, V={self.airspeed_mps} m/s, '
                 f'dt={self.dt} s, azimuth={math.degrees(self.azimuth_rad):.1f} deg)')
+
+
+def warm_kernels() -> None:
+    """Compile (or load) this module's kernel for the argument types the gust uses."""
+    gust_step(np.zeros(3), 0, np.zeros(FILTER_STATE_SIZE), np.zeros(17), np.empty(3))

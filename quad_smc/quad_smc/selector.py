@@ -36,6 +36,7 @@ Realtime (`realtime=True`, docs/protocol.md "Realtime"): nothing waits, so
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import NamedTuple
 
@@ -134,15 +135,16 @@ class FeedbackSelector:
         if k >= self.next_step + self.estimates.capacity:
             return Event('bad_input', f'estimate of {name} for step {k}, {k - self.next_step} '
                          f'steps ahead of the controller; ignored')
+        now = self.clock()
         self.latest_step[name] = max(self.latest_step[name], k)
-        self.latest_wall[name] = self.clock()
+        self.latest_wall[name] = now
         self.missed.discard(name)
         if not self.estimates.put(name, stamp, payload):
             return Event('duplicate', f'second estimate of {name} stamped {stamp} ns ignored',
                          stamp)
         if (k == self.next_step or (self.realtime and k > self.next_step)) \
                 and self.waiting_since is None:
-            self.waiting_since = self.clock()
+            self.waiting_since = now
         return True
 
     def request(self, name, lag_steps: int = 0) -> str | None:
@@ -259,7 +261,9 @@ class FeedbackSelector:
         if payload is None:
             return None
         x_hat = decode(name, stamp, payload)
-        if x_hat is None or not np.all(np.isfinite(x_hat)):
+        # finite: a finite sum proves it (NaN and inf propagate); else check each value
+        if x_hat is None or not (math.isfinite(sum(np.ravel(x_hat).tolist()))
+                                 or bool(np.all(np.isfinite(x_hat)))):
             self.estimates.pop(name, stamp)
             return None
         return x_hat

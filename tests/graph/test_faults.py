@@ -182,21 +182,22 @@ def check_controller(out, sig, r):
     assert t_sig <= t_drop <= t_sig + 0.5, (dropped, t_sig)
     n = counts(msgs)
     k_drop = round(t_drop * RATE_HZ)
-    # the plant stepped to k_drop on rotor_cmd k_drop - 1 and never got another; the
-    # SIGKILL may land between the controller's three publications of its last step
-    # (rotor_cmd first, then control)
-    assert n[T.ROTOR_CMD] == k_drop, (n, k_drop)
+    # the plant stepped to k_drop on rotor_cmd k_drop - 1 and never got another. The signal
+    # may land between the controller's three publications of its last step (rotor_cmd
+    # first, then control), and inside one: a publication goes to its readers one after
+    # the other, so the plant may hold a message the recorder (or an observer) never got.
+    assert k_drop - 1 <= n[T.ROTOR_CMD] <= k_drop, (n, k_drop)
     for topic in (T.CONTROL, T.REFERENCE):
         assert k_drop - 1 <= n[topic] <= k_drop, (topic, n, k_drop)
-    # Starved of u_{k-1}: with control k_drop - 1 they estimate the step the plant waited
-    # at, then nothing, and the plant, having held the command one step, drops them
-    # timeout_s later, once; without it (the kill landed before that publication) they
-    # cannot estimate k_drop and are dropped with the controller.
-    last = k_drop if n[T.CONTROL] == k_drop else k_drop - 1      # their last estimate
+    # Starved of u_{k-1}: with control k_drop - 1 an observer estimates the step the plant
+    # waited at, then nothing, and the plant, having held the command one step, drops it
+    # timeout_s later, once; without it (the signal landed before that publication reached
+    # it) it cannot estimate k_drop and is dropped with the controller.
     for name in OBSERVERS:
+        last = n[T.estimate_topic(name)] - 1                    # its last estimate (0 .. last)
+        assert last in (k_drop - 1, k_drop), (name, n, k_drop)
         assert [e['t'] for e in events(score, 'timeout', f'{name} silent')] == [
             (last + 1) / RATE_HZ], score['events']
-        assert n[T.estimate_topic(name)] == last + 1, (name, n, k_drop)    # steps 0 .. last
         assert score['mse'][name]['t_end'] == pytest.approx(last / RATE_HZ)
     # Measured: the rotor speeds held from the last command (step k_drop - 1) leave the
     # attitude unregulated in case A's gusts: the tilt passes plant.envelope.max_tilt_rad

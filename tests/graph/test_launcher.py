@@ -158,16 +158,20 @@ def test_bench_reports_every_ratio():
     proc = quad('bench', '--quick')
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
-    costs = summary.pop('observer_us_per_update')
+    costs = summary.pop('core_us_per_step')
+    uncompiled = summary.pop('core_us_per_step_uncompiled')
+    assert set(uncompiled) == set(costs) and all(v > 0 for v in uncompiled.values())
     throughput = summary.pop('sweep_sim_s_per_wall_s')
     assert set(throughput) == {'inprocess_1', 'inprocess_2', 'graph_1', 'graph_2'}
     assert all(v > 0 for v in throughput.values())
     assert summary.pop('scoring_over_rosbags') > 0
-    assert set(costs) == {'mlnn', 'shlnn', 'ekf', 'smo'} and all(v > 0 for v in costs.values())
+    assert set(costs) == {'plant', 'controller', 'mlnn', 'shlnn', 'ekf', 'smo'}
+    assert all(v > 0 for v in costs.values())
     goals = summary.pop('goals')
     assert goals and all(isinstance(v, bool) for v in goals.values())
-    scalars = {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf', 'graph_default_rtf'}
-    tables = {'inprocess', 'numerics_us_per_step', 'ring_rtf', 'counts_per_step',
+    scalars = {'ping_pong_rtps', 'inprocess_rtf', 'graph_rtf', 'graph_default_rtf',
+               'study_projected_s'}
+    tables = {'inprocess', 'lean_sweep', 'ring_rtf', 'counts_per_step',
               'graph_over_ring', 'graph_layouts', 'quad_fly', 'quad_fly_marginal', 'realtime',
               'live_view_us_per_step'}
     live_view = summary['live_view_us_per_step']
@@ -182,6 +186,9 @@ def test_bench_reports_every_ratio():
             'default': {'processes', 'composed', 'mixed'}}, summary[table]
         assert all(v > 0 for by in summary[table].values() for v in by.values())
     assert set(summary['quad_fly_marginal']) == {'smo', 'default'}
-    assert all(v > 0 for v in summary['numerics_us_per_step'].values())
-    assert proc.stdout.count('observer core cost') == 4
+    assert set(summary['inprocess']) == {f'{graph}_{path}' for graph in ('smo', 'four')
+                                         for path in ('bag', 'cdr', 'lean')}
+    assert all(v > 0 for v in summary['inprocess'].values())
+    assert set(summary['lean_sweep']) == {'1', '2'}
+    assert proc.stdout.count('core cost: ') == 6
     assert proc.stdout.count('added observer node') == 2

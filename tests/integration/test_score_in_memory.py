@@ -1,6 +1,7 @@
 """Scoring a flight from its messages in memory (`FlightData.receiving`, fed by the
-in-process engine's on_message) gives exactly the score of the same flight's bag, and the
-sweep's bagless mode writes the run folder the bag mode writes, without the bag."""
+in-process engine's on_message) gives exactly the score of the same flight's bag, and so
+does the lean path (on_values: no CDR, issue 23), which the sweep's bagless mode flies: it
+writes the run folder the bag mode writes, without the bag."""
 from __future__ import annotations
 
 import copy
@@ -51,6 +52,31 @@ def test_in_memory_score_equals_the_bags(name, tmp_path):
         assert _same(received.estimates[observer], from_bag.estimates[observer]), observer
     assert received.events == from_bag.events and received.feedback == from_bag.feedback
     assert received.run == from_bag.run and received.problems == from_bag.problems == []
+
+    # the lean path: the same flight without bytes, the same series and score, bit for bit
+    lean = FlightData.receiving(cfg)
+    lean_record = fly(copy.deepcopy(cfg), on_message=lean.add_message,
+                      on_values=lean.add_values)
+    assert score_received(lean) == in_memory
+    for series in ('truth', 'measurement', 'reference', 'control'):
+        assert _same(getattr(lean, series), getattr(from_bag, series)), series
+    assert list(lean.estimates) == list(from_bag.estimates)
+    for observer in lean.estimates:
+        assert _same(lean.estimates[observer], from_bag.estimates[observer]), observer
+    assert lean.events == from_bag.events and lean.feedback == from_bag.feedback
+    assert lean_record.events == record.events
+    for key in ('truth', 'measurement', 'wind', 'rotor_speeds', 'rotor_cmd', 'control',
+                'reference'):
+        assert np.array_equal(getattr(lean_record, key), getattr(record, key)), key
+    assert lean_record.estimates.keys() == record.estimates.keys()
+    for observer, rows in record.estimates.items():    # (NaN rows: not published)
+        assert np.array_equal(lean_record.estimates[observer], rows, equal_nan=True), observer
+
+
+def test_the_lean_path_writes_no_bag():
+    cfg = resolve(None, ['run.observers=[smo]', 'controller.feedback=smo'], duration_s=0.1)
+    with pytest.raises(ValueError, match='writes no bag'):
+        fly(cfg, '/nonexistent/flight', on_values=lambda *a: None)
 
 
 def test_sweep_without_bag_writes_the_same_run_folder_but_the_bag(tmp_path):

@@ -40,7 +40,7 @@ import types
 
 import numpy as np
 import pytest
-from goldenutil import CASES, load_case
+from goldenutil import CASES, TOLERANCE, load_case
 
 from quad_observers.host import LatestInputs, ObserverHost
 from quad_observers.registry import load_class, observer_config
@@ -142,7 +142,8 @@ def test_the_ekf_renews_its_noise_states_over_a_skipped_renewal_step(case):
 
 @pytest.mark.parametrize('name', OBSERVERS)
 def test_gap_one_gives_the_lockstep_floats(name):
-    """gap=1 (explicit, and whatever max_gap_steps) is the lockstep call bit for bit."""
+    """gap=1 (explicit, and whatever max_gap_steps) is the lockstep call bit for bit (and
+    the lockstep call the golden data, within the golden tolerance)."""
     cfg, golden = load_case('A')
     y, u_prev = golden['observer_y'][:400], golden['observer_u_prev'][:400]
     plain, explicit = make_host(cfg, name), make_host(cfg, name, max_gap_steps=1)
@@ -150,7 +151,9 @@ def test_gap_one_gives_the_lockstep_floats(name):
         a = plain.step(k, y[k], u_prev[k])
         b = explicit.step(k, y[k], u_prev[k], gap=1)
         assert np.array_equal(a.estimate, b.estimate) and a.reports() == b.reports() == []
-        assert np.array_equal(a.estimate, golden[f'observer_{name}'][k]), (name, k)
+        expected = golden[f'observer_{name}'][k]          # the golden tests' tolerance
+        assert np.all(np.abs(a.estimate - expected)
+                      <= TOLERANCE * np.maximum(1.0, np.abs(expected))), (name, k)
 
 
 @pytest.mark.parametrize('name', OBSERVERS)

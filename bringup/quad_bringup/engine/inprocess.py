@@ -15,7 +15,10 @@ receiving node uses (measurement, control, estimates, rotor commands, truth for 
 so the numbers are the graph's (the round trips are not exact: Euler angles pass through
 quaternions, rates through the body frame). With `bag_dir`, the serialized messages are
 also written to a bag of the recorder's format (same topics, QoS metadata, log times and
-quad_run record), so `quad score` treats both engines' bags alike.
+quad_run record), so `quad score` treats both engines' bags alike. Where nobody reads the
+bytes (no bag, no on_message: studies, tuning, training; issue 23), the lean path skips
+them: each value takes the codecs' own conversions without the CDR
+(quad_msgs_py.round_trip), which give the same numbers bit for bit.
 
 Live parameter changes (docs/protocol.md "Live parameter changes"): `fly(..., schedule=)`
 takes the changes `quad set` makes in the graph as a schedule of (k, node, changes). Each is
@@ -37,6 +40,7 @@ import numpy as np
 from quad_msgs_py import convert as C
 from quad_msgs_py import diagnostics as D
 from quad_msgs_py import parameters as P
+from quad_msgs_py import round_trip as RT
 from quad_msgs_py import topics as T
 from quad_msgs_py import wire as W
 from quad_msgs_py.graph import active_observers
@@ -68,8 +72,9 @@ class FlightRecord:
 
 
 class _Wire:
-    """Serialized messages as the graph sends them; optionally written to a bag as the
-    recorder does."""
+    """The graph's messages serialized by the wire codecs the sending nodes use and read
+    back by the decoders the receivers use; optionally written to a bag as the recorder
+    does. Each method returns the value as its receiver decodes it."""
 
     def __init__(self, cfg: dict, bag_dir, on_message=None):
         self.writer = None
@@ -91,6 +96,27 @@ class _Wire:
             self.on_message(topic, data, stamp)
         return data
 
+    def measurement(self, y, stamp: int, variances) -> np.ndarray:
+        return W.decode_measurement(self.send(
+            T.MEASUREMENT, W.encode_measurement(y, stamp, variances), stamp))
+
+    def odometry(self, topic: str, x, stamp: int) -> np.ndarray:
+        return W.decode_odometry(self.send(topic, W.encode_odometry(x, stamp), stamp))
+
+    def rotor_command(self, omega, thrust, stamp: int) -> np.ndarray:
+        return W.decode_rotors(self.send(T.ROTOR_CMD, W.encode_rotors(omega, thrust, stamp),
+                                         stamp))
+
+    def control(self, U, stamp: int) -> np.ndarray:
+        return W.decode_control(self.send(T.CONTROL, W.encode_control(U, stamp), stamp))
+
+    def plant_record(self, sample, stamp: int) -> None:
+        """The plant's messages only the recorder reads: wind, rotor speeds, clock."""
+        self.send(T.WIND, W.encode_wind(sample.wind, stamp), stamp)
+        self.send(T.ROTOR_SPEEDS, W.encode_rotors(sample.rotor_speeds, sample.thrusts, stamp),
+                  stamp)
+        self.send(T.CLOCK, W.encode_clock(stamp), stamp)
+
     def send_message(self, topic: str, msg, stamp: int):
         """A message the wire codecs do not cover (feedback, diagnostics): rclpy serializes."""
         if self.writer is not None or self.on_message is not None:
@@ -106,6 +132,55 @@ class _Wire:
     def close(self):
         if self.writer is not None:
             self.writer.close()
+
+
+def _nobody(topic: str, row, stamp: int) -> None:
+    """No reader of the values (a flight kept only as its FlightRecord)."""
+
+
+class _LeanWire:
+    """The lean path (`fly(..., on_values=)`, and every flight whose bytes nobody reads):
+    no bytes. Each value is what its receiver would decode (quad_msgs_py.round_trip: the
+    codecs' own conversions, bit for bit); on_values(topic, row, stamp) gets the per-step
+    values of the scored topics as the scorer would decode them, on_message(topic, msg,
+    stamp) the few messages without a codec (feedback, diagnostics) as message objects."""
+
+    def __init__(self, on_values=None, on_message=None):
+        self.on_values = on_values if on_values is not None else _nobody
+        self.on_message = on_message
+
+    def measurement(self, y, stamp: int, variances) -> np.ndarray:
+        values = RT.measurement(y, variances)
+        self.on_values(T.MEASUREMENT, values, stamp)
+        return values
+
+    def odometry(self, topic: str, x, stamp: int) -> np.ndarray:
+        values = RT.odometry(x)
+        self.on_values(topic, values, stamp)
+        return values
+
+    def rotor_command(self, omega, thrust, stamp: int) -> np.ndarray:
+        return RT.rotors(omega, thrust)
+
+    def control(self, U, stamp: int) -> np.ndarray:
+        values = RT.control(U)
+        self.on_values(T.CONTROL, values, stamp)
+        return values
+
+    def plant_record(self, sample, stamp: int) -> None:
+        """Wind, rotor speeds and clock have no reader in process."""
+
+    def send_message(self, topic: str, msg, stamp: int):
+        if self.on_message is not None:
+            self.on_message(topic, msg, stamp)
+
+    def event(self, node: str, kind: str, stamp: int, detail: str):
+        if self.on_message is not None:
+            status = D.event_status(node, kind, stamp, detail)
+            self.on_message(T.DIAGNOSTICS, D.diagnostic_array(stamp, [status]), stamp)
+
+    def close(self):
+        pass
 
 
 class _Clock:
@@ -248,10 +323,16 @@ def _as_scalar(value, kind: str, where: str):
     raise ScheduleError(f'{where} is a {kind}, got {value!r}')
 
 
-def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None) -> FlightRecord:
+def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None, on_values=None) -> FlightRecord:
     """Fly one flight. bag_dir: write the bag there. on_message(topic, data, stamp_ns): called
     with every message the graph would send, serialized (the bytes the recorder would
-    write), in order. schedule: live changes [(k, node, changes)] (module docstring;
+    write), in order. on_values(topic, row, stamp_ns): the lean path instead (no bag
+    then; also taken, with no one to call, when there is neither a bag nor on_message):
+    no CDR at all, every value converted as its receiver would decode it
+    (quad_msgs_py.round_trip), the scored topics' rows given to on_values as decoded and
+    the feedback and diagnostics messages to on_message as message objects (in the order
+    sent; what `evaluate.score.FlightData.add_values` and `add_message` take).
+    schedule: live changes [(k, node, changes)] (module docstring;
     `check_schedule`, ScheduleError before flying): each taken before `node` (an observer's
     name or 'controller') computes step k, a `param` event stamped t_k in the record and on
     /diagnostics. The engine then flies a copy of cfg that it keeps up to date with the
@@ -276,12 +357,22 @@ def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None) -> FlightRecord
     hosts = {name: ObserverHost(load_class(classes.get(name, name))(observer_config(cfg, name), dt),
                                 hover, dt, D.EVENT_KINDS) for name in names}
     clock = _Clock()
+    stamps = [C.stamp_ns(k, rate) for k in range(n_steps + 2)]     # (the flight's, once)
+
+    def stamp_of(k: int) -> int:
+        return stamps[k] if 0 <= k < len(stamps) else C.stamp_ns(k, rate)
+
     selector = FeedbackSelector(ctrl['feedback'], names, ctrl['fallback_order'],
-                                ctrl['fallback_timeout_s'], stamp_of=lambda k: C.stamp_ns(k, rate),
+                                ctrl['fallback_timeout_s'], stamp_of=stamp_of,
                                 clock=clock)
     barrier = LockstepBarrier(names, run['timeout_s'], run['startup_timeout_s'],
                               run['recorder_window_steps'], clock=clock)
-    wire = _Wire(cfg, bag_dir, on_message)
+    if on_values is not None and bag_dir is not None:
+        raise ValueError('fly: on_values is the lean path, which writes no bag')
+    if on_values is not None or (bag_dir is None and on_message is None):
+        wire = _LeanWire(on_values, on_message)     # (nobody reads bytes: no CDR)
+    else:
+        wire = _Wire(cfg, bag_dir, on_message)
     topics = {name: T.estimate_topic(name) for name in names}
     wire.send_message(T.FEEDBACK, String(data=selector.feedback), 0)
 
@@ -311,17 +402,11 @@ def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None) -> FlightRecord
     barrier.start()
     try:
         for k in range(n_steps):
-            stamp = C.stamp_ns(k, rate)
+            stamp = stamps[k]
             # plant -> observers, recorder
-            y = W.decode_measurement(wire.send(
-                T.MEASUREMENT, W.encode_measurement(sample.measurement, stamp, noise_variance),
-                stamp))
-            truth = W.decode_odometry(wire.send(T.TRUTH, W.encode_odometry(sample.state, stamp),
-                                                stamp))
-            wire.send(T.WIND, W.encode_wind(sample.wind, stamp), stamp)
-            wire.send(T.ROTOR_SPEEDS, W.encode_rotors(sample.rotor_speeds, sample.thrusts, stamp),
-                      stamp)
-            wire.send(T.CLOCK, W.encode_clock(stamp), stamp)
+            y = wire.measurement(sample.measurement, stamp, noise_variance)
+            truth = wire.odometry(T.TRUTH, sample.state, stamp)
+            wire.plant_record(sample, stamp)
             barrier.published(k)
             # observers -> controller, recorder
             estimates = {}
@@ -330,10 +415,12 @@ def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None) -> FlightRecord
                     take_live(k, name, lambda changes: reconfigure(host.core, changes), stamp)
                 result = (host.truth(k, truth) if host.uses_truth else
                           host.step(k, y, host.control_for(k, u_prev)))
-                # (the record keeps the core's own detail, /diagnostics prefixes 'step k: ')
-                events += [(k, name, kind, detail) for kind, detail in result.events + result.guard]
-                for kind, detail in result.reports():
-                    wire.event(name, kind, stamp, detail)
+                if result.events or result.guard:
+                    # (the record keeps the core's own detail, /diagnostics prefixes 'step k: ')
+                    events += [(k, name, kind, detail)
+                               for kind, detail in result.events + result.guard]
+                    for kind, detail in result.reports():
+                        wire.event(name, kind, stamp, detail)
                 # (every participant delivers here: the graph's stall on an estimate that
                 # was not published is not modelled)
                 barrier.delivered(name, k)
@@ -341,8 +428,7 @@ def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None) -> FlightRecord
                     # The node does not publish it; the controller falls back (below).
                     estimates[name] = np.full(12, np.nan)
                     continue
-                estimates[name] = W.decode_odometry(wire.send(
-                    topics[name], W.encode_odometry(result.estimate, stamp), stamp))
+                estimates[name] = wire.odometry(topics[name], result.estimate, stamp)
                 selector.offer(name, k, stamp, estimates[name])
             # controller -> plant, observers, recorder
             decision = selector.decide()
@@ -361,12 +447,11 @@ def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None) -> FlightRecord
             if live:
                 take_live(k, CONTROLLER, controller.reconfigure, stamp)
             out = controller.step(k / rate, decision.estimate)      # t_k as the node does
-            cmd = W.decode_rotors(wire.send(T.ROTOR_CMD, W.encode_rotors(
-                out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model), stamp), stamp))
+            cmd = wire.rotor_command(out.rotor_cmd, rotor_thrusts(out.rotor_cmd, controller.model),
+                                     stamp)
             barrier.delivered(CONTROLLER, k)
-            control = W.decode_control(wire.send(T.CONTROL, W.encode_control(out.U, stamp), stamp))
-            reference = W.decode_odometry(wire.send(
-                T.REFERENCE, W.encode_odometry(out.reference, stamp), stamp))
+            control = wire.control(out.U, stamp)
+            reference = wire.odometry(T.REFERENCE, out.reference, stamp)
             for key, value in (('truth', truth), ('measurement', y), ('wind', sample.wind),
                                ('rotor_speeds', sample.rotor_speeds), ('rotor_cmd', cmd),
                                ('control', control), ('reference', reference)):

@@ -15,10 +15,12 @@ publishes and takes per step, empty payloads) for the SMO graph and the default
 four-observer graph, with the count table, in three process layouts (issue 22: one process
 per node, all composed in one, a mixed one; quad_bringup.evaluate.bench_ring); the graph's
 lockstep real-time factor for both in the same three layouts, each against the ring in its
-layout, with each process's CPU per step (quad_bringup.evaluate.bench_graph); the in-process engine with and without a bag (SMO
-alone, all four observers); the whole `quad fly` (scoring and plots) against real time; a
-realtime flight's late commands; the plant's and the controller's step costs beside the observers';
-and each goal of the issue next to its measurement ("met" / "not met"). `--only` picks
+layout, with each process's CPU per step (quad_bringup.evaluate.bench_graph); the whole
+`quad fly` (scoring and plots) against real time; a realtime flight's late commands. Issue 23:
+each core's step cost compiled against the same source uncompiled, the in-process engine
+with the bag, CDR in memory and lean, lean sweeps on 1 and 2 workers and the tuned study's
+projection (quad_bringup.evaluate.bench_numerics); and each goal of the issue next to its
+measurement ("met" / "not met"). `--only` picks
 sections (SECTIONS). `live_view`: the CPU per step `quad fly --foxglove` adds to the
 recorder (live_view_costs, docs/live-view.md).
 Nothing here is asserted; tests never assert speed.
@@ -102,39 +104,6 @@ def ping_pong(round_trips: int = 2000) -> float:
         echo.terminate()
         echo.wait(timeout=10)
         lease.release()
-
-
-def inprocess_rtf(cfg: dict) -> float:
-    from ..engine.inprocess import fly
-    t0 = time.perf_counter()
-    fly(cfg)
-    return cfg['run']['duration_s'] / (time.perf_counter() - t0)
-
-
-def observer_costs(cfg: dict, seconds: float) -> dict:
-    """Microseconds per update of each built-in observer core, replayed on one recorded
-    in-process flight (the numerics alone, no messages)."""
-    from quad_observers.registry import BUILTIN, load_class, observer_config
-    from quad_plant.mixing import mix
-    from quad_plant.params import initial_rotor_speeds, vehicle_params
-
-    from ..engine.inprocess import fly
-    flight_cfg = copy.deepcopy(cfg)
-    flight_cfg['run'].update(duration_s=seconds, observers=['smo'], truth_oracle=False)
-    flight_cfg['controller']['feedback'] = 'smo'
-    record = fly(flight_cfg)
-    dt = 1.0 / cfg['run']['rate_hz']
-    hover = mix(initial_rotor_speeds(cfg), vehicle_params(cfg['vehicle']))
-    costs = {}
-    for name in sorted(n for n in BUILTIN if n != 'truth'):
-        observer = load_class(name)(observer_config(cfg, name), dt)
-        observer.reset(record.measurement[0], hover)
-        u_prev = [hover] + list(record.control[:-1])
-        t0 = time.perf_counter()
-        for y, u in zip(record.measurement, u_prev):
-            observer.step(y, u, dt)
-        costs[name] = (time.perf_counter() - t0) / len(record.t) * 1e6
-    return costs
 
 
 def scoring_ratio(duration_s: float) -> tuple[float, float, float]:
@@ -292,47 +261,6 @@ def fault_rows(reps: int) -> list:
                          f'(wall s)', timeout,
                          f'{timeout / timeout_cfg:.2f} x run.timeout_s = {timeout_cfg:g}'))
     return rows
-
-
-def numerics_costs(cfg: dict, seconds: float) -> dict:
-    """Microseconds per step of the plant core (Plant.step: actuator, RK4 substeps, wind,
-    noise) and the controller core (SlidingModeController.step), measured as observer_costs
-    is: replayed on one recorded in-process flight (its rotor commands, the SMO's
-    estimates), the numerics alone, no messages."""
-    from quad_plant.params import initial_rotor_speeds
-    from quad_plant.plant import Plant
-    from quad_smc.controller import SlidingModeController, controller_model
-
-    from ..engine.inprocess import fly
-    flight_cfg = copy.deepcopy(cfg)
-    flight_cfg['run'].update(duration_s=seconds, observers=['smo'], truth_oracle=False)
-    flight_cfg['controller']['feedback'] = 'smo'
-    record = fly(flight_cfg)
-    rate = float(cfg['run']['rate_hz'])
-    plant = Plant(flight_cfg)
-    plant.reset(initial_rotor_speeds(flight_cfg))
-    commands = list(record.rotor_cmd)
-    t0 = time.perf_counter()
-    for cmd in commands[:-1]:
-        plant.step(cmd)
-    plant_us = (time.perf_counter() - t0) / max(len(commands) - 1, 1) * 1e6
-    controller = SlidingModeController(flight_cfg['controller'], controller_model(flight_cfg),
-                                       1.0 / rate)
-    estimates = list(record.estimates['smo'])
-    t0 = time.perf_counter()
-    for k, x_hat in enumerate(estimates):
-        controller.step(k / rate, x_hat)
-    controller_us = (time.perf_counter() - t0) / len(estimates) * 1e6
-    return {'plant': plant_us, 'controller': controller_us}
-
-
-def inprocess_bag_rtf(cfg: dict) -> float:
-    """The in-process engine's real-time factor writing the recorder's bag."""
-    from ..engine.inprocess import fly
-    with tempfile.TemporaryDirectory(prefix='quad-bench-') as tmp:
-        t0 = time.perf_counter()
-        fly(cfg, Path(tmp) / 'flight')
-        return cfg['run']['duration_s'] / (time.perf_counter() - t0)
 
 
 def _fly_argv(out: Path, duration_s: float, realtime: bool = False, extra=()) -> list:
@@ -579,11 +507,11 @@ def print_rows(rows):
 
 
 def print_goals(goals):
-    """Each goal of issue 12 beside its measurement."""
+    """Each goal of the performance issues (12, 22, 23) beside its measurement."""
     if not goals:
         return
     width = max(len(g[0]) for g in goals)
-    print('goals (issue 12):')
+    print('goals (issues 12, 22, 23):')
     for name, measured, target, met in goals:
         print(f'  {name:<{width}}  {measured:<28} goal {target:<14} '
               f'{"met" if met else "not met"}')
@@ -621,40 +549,12 @@ def main(args) -> int:
         rows.append(('middleware floor: ping-pong round trips/s', pp, None))
         summary['ping_pong_rtps'] = pp
     if 'inprocess' in only:
-        ip_seconds = 10.0 if quick else 30.0
-        inproc = {}
-        for label, sets in (('smo', smo_sets), ('four', [])):
-            c = resolve(None, sets, duration_s=ip_seconds)
-            inproc[f'{label}_nobag'] = inprocess_rtf(copy.deepcopy(c))
-            inproc[f'{label}_bag'] = inprocess_bag_rtf(copy.deepcopy(c))
-        ip = inproc['smo_nobag']
-        rows.append(('compute floor: in-process real-time factor (smo, no bag)', ip, None))
-        for label, what in (('smo', 'smo alone'), ('four', 'mlnn, shlnn, ekf, smo')):
-            nobag, bag = inproc[f'{label}_nobag'], inproc[f'{label}_bag']
-            rows.append((f'in-process real-time factor, {what}, no bag', nobag,
-                         f'{ip_seconds:.0f} s flight'))
-            rows.append((f'in-process real-time factor, {what}, bag written', bag,
-                         f'{bag / nobag:.2f} x without the bag'))
-        goals.append(('in-process with bag, smo alone', f'{inproc["smo_bag"]:.1f} x real time',
-                      '>= 100 x', inproc['smo_bag'] >= 100))
-        goals.append(('in-process with bag, four observers', f'{inproc["four_bag"]:.1f} x real time',
-                      '>= 40 x', inproc['four_bag'] >= 40))
-        summary['inprocess_rtf'] = ip
-        summary['inprocess'] = inproc
+        from .bench_numerics import inprocess_section
+        inprocess_section(rows, goals, summary, 10.0 if quick else 30.0, quick)
+        ip = summary['inprocess_rtf']
     if 'costs' in only:
-        seconds = 2.0 if quick else 10.0
-        costs = observer_costs(resolve(None, []), seconds)
-        numerics = numerics_costs(resolve(None, []), seconds)
-        for name, micros in list(costs.items()) + [(f'{n} step', v) for n, v in numerics.items()]:
-            kind = 'observer core cost: ' if name in costs else 'core cost: '
-            rows.append((f'{kind}{name}, us per update', micros,
-                         f'{micros / costs["smo"]:.2f} x smo; {micros * rate / 1e4:.1f} '
-                         f'% of one core at {rate:.0f} Hz'))
-        for name, micros in list(costs.items()) + [(f'{n} step', v) for n, v in numerics.items()]:
-            goals.append((f'numerics: {name}', f'{micros:.1f} us per step', '<= 30 us',
-                          micros <= 30))
-        summary['observer_us_per_update'] = costs
-        summary['numerics_us_per_step'] = numerics
+        from .bench_numerics import costs_section
+        costs_section(rows, goals, summary, 2.0 if quick else 10.0, rate)
     if 'ring' in only:
         from .bench_ring import ring_section
         ring_section(

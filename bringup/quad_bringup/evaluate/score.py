@@ -216,6 +216,10 @@ class _Collector:
         return Series(stamps, np.ascontiguousarray(rows, dtype=float))
 
 
+def _skip_values(log_time: int, stamp: int, row) -> None:
+    """add_values of a topic the scorer does not read."""
+
+
 def _type_name(msg) -> str:
     """'pkg/msg/Type' of an rclpy message object (e.g. nav_msgs/msg/Odometry)."""
     cls = type(msg)
@@ -413,6 +417,22 @@ class FlightData:
             return
         self._take_serialized(topic, cls, data, log_time)
 
+    def add_values(self, topic: str, row: np.ndarray, stamp: int) -> None:
+        """One received per-step message as the values its decoder gives (the in-process
+        engine's lean path, quad_msgs_py.round_trip: a row of what `add_message` of its
+        bytes would take), stamped and logged at `stamp`. Topics the scorer does not read
+        are skipped, as by `add_message`."""
+        add = self._value_adders.get(topic)
+        if add is None:
+            if topic not in self._topics:
+                self._topics[topic] = (T.MESSAGE_TYPES.get(topic) or (
+                    T.ESTIMATE_TYPE if T.observer_from_topic(topic) is not None else ''))
+                if self._admit(topic, self._topics[topic]) is not None:
+                    self._accepted.add(topic)
+            add = self._collector(topic).add if topic in self._accepted else _skip_values
+            self._value_adders[topic] = add
+        add(stamp, stamp, row)
+
     def _decode_received(self, topic, expected, cls, log_times, payloads) -> None:
         try:
             self._decode_batch(topic, expected, cls, log_times, payloads)
@@ -476,6 +496,7 @@ class FlightData:
 
     def _reset_series(self) -> None:
         self._series: dict[str, _Collector] = {}     # topic -> collector
+        self._value_adders: dict = {}                # topic -> add of add_values
         self.events = []
         self.plant_health = {}
         self.health = {}
@@ -533,6 +554,7 @@ class FlightData:
             elif name is not None and len(series):
                 self.estimates[name] = series
         self._series = {}
+        self._value_adders = {}
 
     def _drop_foreign_stamps(self) -> None:
         """Keep only messages stamped at a step of the flight (a stamp /quad/truth has):

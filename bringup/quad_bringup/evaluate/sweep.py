@@ -81,12 +81,13 @@ def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
 
 
 def score_in_memory(cfg: dict) -> dict:
-    """One in-process flight scored from its messages as they are sent (the score its bag
-    would get), nothing written: `--no-bag` flights and `quad tune`'s trials."""
+    """One in-process flight on the lean path (no CDR: quad_msgs_py.round_trip), scored
+    from its values as they are sent (the score its bag would get, bit for bit), nothing
+    written: `--no-bag` flights, `quad study`'s and `quad tune`'s."""
     from ..engine.inprocess import fly
     from .score import FlightData, score_received
     received = FlightData.receiving(cfg)
-    fly(copy.deepcopy(cfg), on_message=received.add_message)
+    fly(copy.deepcopy(cfg), on_message=received.add_message, on_values=received.add_values)
     return score_received(received)
 
 
