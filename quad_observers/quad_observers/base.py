@@ -35,8 +35,6 @@ import math
 import numpy as np
 
 from quad_msgs_py.parameters import LiveChangeRefused, apply_live_settings
-from quad_plant.dynamics import model_vector
-from quad_plant.mixing import commanded_gyro_speed
 
 
 class ObserverInputError(ValueError):
@@ -52,19 +50,6 @@ def check_vector(name: str, value, size: int) -> np.ndarray:
     if not math.isfinite(sum(array.tolist())) and not np.all(np.isfinite(array)):
         raise ObserverInputError(f'{name} must be finite, got {array.tolist()}')
     return array
-
-
-class CommandedGyroSpeed:
-    """Omega = O1 - O2 + O3 - O4 of the rotor speeds that realise U1..U4:
-    ``quad_plant.mixing.gyro_speed(unmix(U, p))`` with the same floating-point operations in
-    the same order (bit for bit), without the small arrays: the kernel
-    ``quad_plant.mixing.commanded_gyro_speed`` for the observers' Python paths."""
-
-    def __init__(self, p):
-        self.model = model_vector(p)
-
-    def __call__(self, U1: float, U2: float, U3: float, U4: float) -> float:
-        return commanded_gyro_speed(U1, U2, U3, U4, self.model)
 
 
 def config_numbers(config: dict, key: str, size: int | None = None, *, positive=False,

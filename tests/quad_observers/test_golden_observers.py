@@ -43,19 +43,19 @@ def test_core_reproduces_the_golden_estimates_step_by_step(case, name, record_pr
 
 
 def test_commanded_gyro_speed_is_gyro_speed_of_unmix_bit_for_bit():
-    """The observers' inlined Omega(U) (quad_observers.base.CommandedGyroSpeed)."""
-    from quad_observers.base import CommandedGyroSpeed
-    from quad_plant.mixing import gyro_speed, unmix
+    """The observers' inlined Omega(U), the kernel quad_plant.mixing.commanded_gyro_speed."""
+    from quad_plant.dynamics import model_vector
+    from quad_plant.mixing import commanded_gyro_speed, gyro_speed, unmix
     cfg, _ = load_case('A')
     p = vehicle_params(cfg['vehicle'])
     hover = mix(initial_rotor_speeds(cfg), p)
     rng = np.random.default_rng(12)
-    inlined = CommandedGyroSpeed(p)
+    model = model_vector(p)
     # around hover, and far enough out that rotors saturate at both limits
     for scale in (0.01, 0.3, 3.0, 100.0):
         for _ in range(500):
             U = hover * (1.0 + scale * rng.normal(size=4)) + scale * rng.normal(size=4)
-            assert inlined(*U.tolist()) == gyro_speed(unmix(U, p))
+            assert commanded_gyro_speed(*U.tolist(), model) == gyro_speed(unmix(U, p))
 
 
 def test_check_vector_still_rejects_only_non_finite_values():
