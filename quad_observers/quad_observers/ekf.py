@@ -71,7 +71,7 @@ from .base import Observer, config_numbers
 from .ekf_kernels import (FILTER_SIZE, JACOBIAN_ENTRIES, NOISE_SIZE, STEP_NOT_FINITE, STEP_OK,
                           STEP_SINGULAR, ekf_step, new_workspace, nominal_euler_step,
                           nominal_jacobian_values, warm_kernels)
-from .search import SearchParam
+from .search import CHANNEL_GROUPS, SearchParam
 
 NOISE_MODELS = ('held', 'white')
 #: Why ekf_step restored the last good estimate, by its outcome.
@@ -153,8 +153,7 @@ class ExtendedKalmanFilter(Observer):
     live_keys = ('process_noise_accel', 'process_noise_pos', 'extra_measurement_variance',
                  'initial_std_pos', 'initial_std_rate')
     search_space = [SearchParam('process_noise_accel', 1e-4, 100.0, log=True, shape=6,
-                                groups={'xy': (0, 1), 'z': (2,), 'phi_theta': (3, 4),
-                                        'psi': (5,)}),
+                                groups=CHANNEL_GROUPS),
                     SearchParam('process_noise_pos', 1e-12, 1e-2, log=True, shape=6,
                                 groups={'all': (0, 1, 2, 3, 4, 5)})]
 

@@ -34,9 +34,17 @@ estimate propagated without the network.
 
 The step is one compiled kernel, :func:`quad_observers.nn_kernels.observer_step`; this
 module keeps the configuration, the weights' layout and the rare paths.
+
+Weights (`weights`): a file made by `quad train` (`shipped` or a path), whose entry must
+have been trained at this configuration (its provenance, quad_observers.weights: the
+observer poles, hidden sizes, input set, prior and nominal vehicle; a mismatch is refused
+unless `weights_mismatch: accept`); `none`, small random weights; `zero`, every weight and
+bias zero (g_hat = 0, or f_nom(x_hat, u) with the nominal prior: the Luenberger observer
+with the nominal model, which adapts from there if `adapt`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -50,8 +58,8 @@ from . import nn_kernels
 from .base import Observer, config_numbers
 from .nn import Layer, Network
 from .nn_kernels import observer_step
-from .search import POSITION_ANGLE, SearchParam
-from .weights import load_network
+from .search import CHANNEL_GROUPS, SearchParam
+from .weights import (NO_FILE, NONE, ZERO, load_network, provenance, provenance_differences)
 
 INPUT_SETS = {
     'paper': ('U1', 'U2', 'U3', 'U4', 'e_x', 'e_y', 'e_z', 'e_phi', 'e_theta', 'e_psi'),
@@ -64,6 +72,8 @@ _INPUT_SET_CODES = {'paper': nn_kernels.INPUT_PAPER, 'state': nn_kernels.INPUT_S
                     'controls': nn_kernels.INPUT_CONTROLS}
 _PRIOR_CODES = {'none': nn_kernels.PRIOR_NONE, 'nominal': nn_kernels.PRIOR_NOMINAL}
 _QUIET = np.errstate(all='ignore')
+#: `weights_mismatch`: what the observer does with a weights entry trained at other settings.
+WEIGHTS_MISMATCH = ('refuse', 'accept')
 OUTPUT_NAMES = ('xddot', 'yddot', 'zddot', 'phiddot', 'thetaddot', 'psiddot')
 
 
@@ -114,8 +124,32 @@ def nominal_accelerations(x_hat, u, model) -> np.ndarray:
                                   gyro_speed(unmix(u, model)), model))
 
 
+def configured_provenance(config: dict, input_set: str, model_prior: str, training_seeds=(),
+                          validation_seeds=()) -> dict:
+    """The weights-entry provenance (quad_observers.weights.provenance) an observer section
+    `config` (with its `vehicle`) asks for, with `input_set` and `model_prior`: what
+    `quad train` records for a variant trained at this configuration, and what the observer
+    compares a loaded entry's with."""
+    poles = config_numbers(config, 'observer_poles', 6, positive=True)
+    vehicle = (dataclasses.asdict(vehicle_params(config['vehicle']))
+               if model_prior == 'nominal' else None)
+    return provenance(poles, input_set, model_prior, config['hidden_sizes'], vehicle,
+                      training_seeds, validation_seeds)
+
+
+def _set_list(values) -> str:
+    return '[' + ','.join(repr(v) for v in values) + ']'
+
+
 class NeuralLuenbergerObserver(Observer):
     """Eq. (10) with a network of `hidden_sizes`; MLNN and SHLNN differ only in configuration.
+
+    Weights from a file: at construction the entry's provenance (the settings it was trained
+    at) is compared with this configuration, exactly (the poles as floats); a difference is
+    a ValueError naming each one, or with `weights_mismatch: accept` it is loaded anyway and
+    the differences are kept in weights_info['mismatch'] and reported as one event (on
+    /diagnostics at the first step). Live changes (`quad set`, live_keys: observer_poles
+    among them) are not checked: the check is at construction only.
 
     The step is one call of the compiled kernel nn_kernels.observer_step (issue 23), which
     updates the estimate self.x and the weights in place: the weights live in one flat vector
@@ -128,16 +162,23 @@ class NeuralLuenbergerObserver(Observer):
     #: Name of the network entry in a weights file: '<kind>/<input_set>/<model_prior>'.
     kind = 'mlnn'
 
-    #: `quad tune mlnn` / `quad tune shlnn` (docs/tuning.md): 5 dimensions, the observer poles
-    #: F_M per group of channels (positions, angles), the learning-rate scale, the
-    #: e-modification K_M and the weight-drift safeguard.
+    #: The own-section keys a weights entry records and the observer compares at
+    #: construction (its provenance, with the `vehicle` section's nominal model for the
+    #: nominal prior): weights trained at other values are refused unless weights_mismatch
+    #: is accept.
+    weights_depend_on = ('observer_poles', 'hidden_sizes', 'input_set', 'model_prior')
+
+    #: `quad tune mlnn` / `quad tune shlnn` (docs/tuning.md): 7 dimensions, the observer poles
+    #: F_M per group of channels (search.CHANNEL_GROUPS: x-y, z, phi-theta, psi), the
+    #: learning-rate scale, the e-modification K_M (searched beside rate_scale, not scaled by
+    #: it: docs/tuning.md) and the weight-drift safeguard.
     #: In flight (`quad set mlnn.observer_poles=...`): the gains, learning laws and
     #: safeguards; the network's structure, inputs and weights are read-only.
     live_keys = ('observer_poles', 'adapt', 'learning_rate_hidden', 'learning_rate_output',
                  'rate_scale', 'e_modification', 'xi', 'bias_factor_output_norm',
                  'max_weight_drift', 'max_output')
     search_space = [SearchParam('observer_poles', 0.5, 30.0, log=True, shape=6,
-                                groups=POSITION_ANGLE),
+                                groups=CHANNEL_GROUPS),
                     SearchParam('rate_scale', 1e-5, 0.1, log=True),
                     SearchParam('e_modification', 1e-4, 10.0, log=True),
                     SearchParam('max_weight_drift', 0.05, 20.0, log=True)]
@@ -164,26 +205,42 @@ class NeuralLuenbergerObserver(Observer):
         sizes = [len(INPUT_SETS[self.input_set])] + list(hidden) + [6]
         self.entry = f'{self.kind}/{self.input_set}/{self.model_prior}'
         source = config['weights']
+        mismatch = config.get('weights_mismatch', 'refuse')
+        if mismatch not in WEIGHTS_MISMATCH:
+            raise ValueError(f'{name}.weights_mismatch must be one of {WEIGHTS_MISMATCH} '
+                             f'(refuse: a weights entry trained at other settings is refused; '
+                             f'accept: it is loaded and the differences recorded), got '
+                             f'{mismatch!r}')
         if trained is not None:
             network, self.input_mean, self.input_scale = trained
             self.network = network.copy()
             self.weights_info = {'source': 'training'}
-        elif source == 'none':                   # "small random numbers" (Section IV.A)
+        elif source == NONE:                     # "small random numbers" (Section IV.A)
             self.network = Network.random(sizes, random_stream(int(config.get('seed', 0)),
                                                                f'{name}-weights'), scale=0.1)
             self.input_mean = np.zeros(sizes[0])
             self.input_scale = np.ones(sizes[0])
             self.weights_info = {'source': 'none'}
+        elif source == ZERO:                     # the Luenberger observer (+ f_nom), adapting
+            self.network = Network([Layer(np.zeros((n_out, n_in)), np.zeros(n_out))
+                                    for n_in, n_out in zip(sizes[:-1], sizes[1:])])
+            self.input_mean = np.zeros(sizes[0])
+            self.input_scale = np.ones(sizes[0])
+            self.weights_info = {'source': ZERO}
         else:
-            loaded = load_network(source, self.entry, config.get('weights_sha256') or None)
-            if loaded.network.sizes != sizes:
-                raise ValueError(
-                    f'{name}: weights entry {self.entry!r} of {loaded.path} has layer sizes '
-                    f'{loaded.network.sizes}, the configuration asks for {sizes}; retrain '
-                    f'with `quad train` or set {name}.weights: none')
+            accept = mismatch == 'accept'
+            loaded = load_network(source, self.entry, config.get('weights_sha256') or None,
+                                  allow_format_1=accept, name=name)
+            differences = self._provenance_check(config, loaded, sizes, accept)
             self.network = loaded.network
             self.input_mean, self.input_scale = loaded.input_mean, loaded.input_scale
             self.weights_info = {'source': str(loaded.path), 'sha256': loaded.sha256}
+            if differences:
+                self.weights_info['mismatch'] = differences
+                self.report('weights_mismatch', (
+                    f'weights entry {self.entry!r} of {loaded.path} accepted '
+                    f'({name}.weights_mismatch: accept) though it was trained at '
+                    + '; '.join(differences)))
         network_sizes = self.network.sizes
         if network_sizes[0] != sizes[0] or network_sizes[-1] != 6:
             raise ValueError(f'{name}: a network of layer sizes {network_sizes} for the input '
@@ -209,6 +266,50 @@ class NeuralLuenbergerObserver(Observer):
         self._prior_code = _PRIOR_CODES[self.model_prior]
         self._pack(self.network)
         self._bind_kernel()
+
+    @classmethod
+    def weights_differences(cls, config: dict) -> list[str]:
+        """Where the weights the observer section `config` (with its `vehicle`, as
+        registry.observer_config gives it) names were trained at other settings than it
+        asks for: provenance_differences' texts, [] when they match or no file is named
+        (`none`, `zero`). What `quad tune` checks before a trial reuses them."""
+        if config.get('weights') in NO_FILE:
+            return []
+        entry = f'{cls.kind}/{config["input_set"]}/{config["model_prior"]}'
+        loaded = load_network(config['weights'], entry, allow_format_1=True)
+        return provenance_differences(
+            loaded.entry.get('provenance'),
+            configured_provenance(config, config['input_set'], config['model_prior']))
+
+    def _provenance_check(self, config: dict, loaded, sizes, accept: bool) -> list[str]:
+        """The differences between the loaded entry's provenance and this configuration
+        (quad_observers.weights.provenance_differences); a ValueError naming them all unless
+        `accept`, and always for a network of other layer sizes (it cannot run here)."""
+        name = config.get('name', self.kind)
+        configured = configured_provenance(config, self.input_set, self.model_prior)
+        differences = provenance_differences(loaded.entry.get('provenance'), configured)
+        wrong_sizes = loaded.network.sizes != sizes
+        if not wrong_sizes and (accept or not differences):
+            return differences
+        problems = []
+        if wrong_sizes:
+            problems.append(f'has layer sizes {loaded.network.sizes}, the configuration asks '
+                            f'for {sizes}')
+        if differences:
+            problems.append('was trained at ' + '; '.join(differences))
+        sets = ''
+        recorded = loaded.entry.get('provenance')
+        recorded = recorded if isinstance(recorded, dict) else {}
+        for key in ('observer_poles', 'hidden_sizes'):
+            if recorded.get(key) != configured[key]:
+                sets += f' --set {self.kind}.{key}={_set_list(configured[key])}'
+        hint = (f'retrain with `ros2_ws/run quad train{sets} --out FILE` (this '
+                f'configuration\'s vehicle and {self.kind} section) and set {name}.weights: '
+                f'FILE')
+        hint += (f', or set {name}.weights: none or zero' if wrong_sizes else
+                 f', or set {name}.weights_mismatch: accept')
+        raise ValueError(f'{name}: weights entry {self.entry!r} of {loaded.path} '
+                         + '; it '.join(problems) + f'; {hint}')
 
     def _live_settings(self, config: dict) -> dict:
         """The observer's gains from its configuration, validated: F_M and what depends on

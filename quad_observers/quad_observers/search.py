@@ -7,8 +7,10 @@ the observer class, no ROS and no optimiser here.
 A SearchParam names a key of the observer's own configuration section and its range. A
 vector key (`shape`, its length) is searched either element by element or, with `groups`,
 one dimension per group of elements that share a value: channels the physics treats alike
-(positions x, y, z; angles phi, theta, psi), so that the observers' spaces have comparable
-dimensions and an equal trial budget is a comparable effort.
+(CHANNEL_GROUPS: x and y, which the symmetric vehicle and the isotropic gust treat alike; z,
+which carries the thrust, the mass error of cases B and C and the climb; phi and theta alike;
+psi, with its own inertia and no gust), so that each physically distinct channel can go its
+own way while the observers' spaces keep comparable dimensions.
 
 `dimensions(space)` lists the search's dimensions (name, low, high, log);
 `section_overlay(space, values, section)` turns one point (dimension name -> value) into
@@ -21,10 +23,13 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-__all__ = ['POSITION_ANGLE', 'Dimension', 'SearchParam', 'SearchSpaceError', 'defaults_point',
-           'dimensions', 'search_space_of', 'section_overlay']
+__all__ = ['CHANNEL_GROUPS', 'POSITION_ANGLE', 'Dimension', 'SearchParam', 'SearchSpaceError',
+           'defaults_point', 'dimensions', 'search_space_of', 'section_overlay']
 
-#: The six measured channels grouped as the physics does: positions, angles.
+#: The six measured channels (x, y, z, phi, theta, psi) grouped as the physics treats them
+#: (module docstring): the built-in observers' poles and gains are searched in these groups.
+CHANNEL_GROUPS = {'xy': (0, 1), 'z': (2,), 'phi_theta': (3, 4), 'psi': (5,)}
+#: A coarser grouping (positions, angles), for a user's class that wants fewer dimensions.
 POSITION_ANGLE = {'pos': (0, 1, 2), 'att': (3, 4, 5)}
 
 

@@ -26,7 +26,7 @@ from quad_plant.mixing import commanded_gyro_speed
 from quad_plant.params import vehicle_params
 
 from .base import Observer, config_numbers
-from .search import POSITION_ANGLE, SearchParam
+from .search import CHANNEL_GROUPS, SearchParam
 
 #: The rows of the gains as `smo_step` takes them ((5, 6), a column per channel).
 GAIN_ROWS = ('l1', 'l2', 'k1', 'k2', 'eps')
@@ -52,13 +52,13 @@ def smo_step(x, y, u, dt, gains, model):
 
 
 class SlidingModeObserver(Observer):
-    #: `quad tune smo` (docs/tuning.md): 8 dimensions, the linear gains and the sliding gains
-    #: per group of channels (positions x, y, z; angles phi, theta, psi); the boundary layer
-    #: stays as configured.
-    search_space = [SearchParam('l1', 0.1, 100.0, log=True, shape=6, groups=POSITION_ANGLE),
-                    SearchParam('l2', 0.1, 1000.0, log=True, shape=6, groups=POSITION_ANGLE),
-                    SearchParam('k1', 0.01, 10.0, log=True, shape=6, groups=POSITION_ANGLE),
-                    SearchParam('k2', 0.01, 50.0, log=True, shape=6, groups=POSITION_ANGLE)]
+    #: `quad tune smo` (docs/tuning.md): 16 dimensions, the linear gains and the sliding gains
+    #: per group of channels (search.CHANNEL_GROUPS: x-y, z, phi-theta, psi); the boundary
+    #: layer stays as configured.
+    search_space = [SearchParam('l1', 0.1, 100.0, log=True, shape=6, groups=CHANNEL_GROUPS),
+                    SearchParam('l2', 0.1, 1000.0, log=True, shape=6, groups=CHANNEL_GROUPS),
+                    SearchParam('k1', 0.01, 10.0, log=True, shape=6, groups=CHANNEL_GROUPS),
+                    SearchParam('k2', 0.01, 50.0, log=True, shape=6, groups=CHANNEL_GROUPS)]
 
     #: Every gain changes in flight (`quad set smo.k2=...`).
     live_keys = ('l1', 'l2', 'k1', 'k2', 'boundary_layer')

@@ -21,7 +21,7 @@ def test_small_training_twice_writes_byte_identical_files(tmp_path):
     assert first == second
 
     doc = json.loads(first)
-    assert doc['format'] == 'quadsitl-nn-weights/1'
+    assert doc['format'] == 'quadsitl-nn-weights/2'
     assert doc['software_version']
     data = doc['data']
     assert data['case'] == 'A' and data['samples'] > 0
@@ -33,6 +33,9 @@ def test_small_training_twice_writes_byte_identical_files(tmp_path):
         kind, input_set, prior = key.split('/')
         assert entry['sizes'][0] == len(entry['inputs']) == len(entry['input_mean'])
         assert entry['sizes'][-1] == len(entry['outputs']) == 6
+        assert entry['provenance']['input_set'] == input_set
+        assert entry['provenance']['model_prior'] == prior
+        assert entry['provenance']['training_seeds'] == data['seeds']
         assert len(entry['fit']['loss_history']) == recipe['epochs']
         # training reduced the loss
         assert entry['fit']['loss_history'][-1] < entry['fit']['loss_history'][0]

@@ -49,9 +49,11 @@ def test_the_search_flies_tuning_seeds_only_and_starts_from_the_configured_setti
     assert record['best']['value'] <= record['default']['value']
     assert record['best_by_trials'] == sorted(record['best_by_trials'], reverse=True)
     assert record['best_by_trials'][-1] == record['best']['value']
-    assert len(record['dimensions']) == 8
+    # l1, l2, k1, k2 in the four channel groups x-y, z, phi-theta, psi
+    assert [d['name'] for d in record['dimensions'][:4]] == \
+        ['l1[xy]', 'l1[z]', 'l1[phi_theta]', 'l1[psi]'] and len(record['dimensions']) == 16
     rows = tuned[1].with_suffix('.trials.csv').read_text().splitlines()
-    assert len(rows) == 13 and rows[0].startswith('trial,value,best_so_far,l1[pos]')
+    assert len(rows) == 13 and rows[0].startswith('trial,value,best_so_far,l1[xy],l1[z]')
     assert tuned[1].with_suffix('.history.png').stat().st_size > 1000
 
 
@@ -126,13 +128,27 @@ def test_a_user_class_declares_its_space_like_the_readme_example(tmp_path, monke
     sys.modules.pop('my_observer', None)
 
 
-@pytest.mark.parametrize('name', ['smo', 'ekf', 'mlnn', 'shlnn'])
-def test_the_committed_tuned_overlays_are_configurations_and_match_their_record(name):
-    """docs/tuned/ (the README's results): each overlay resolves, and sets what its record's
-    best trial set."""
-    folder = ROOT / 'docs' / 'tuned'
-    record = json.loads((folder / f'{name}.tune.json').read_text())
-    cfg = resolve(str(folder / f'{name}.yaml'))
-    assert {k: cfg[name][k] for k in record['best']['overlay']} == record['best']['overlay']
+COMMITTED = sorted((ROOT / 'docs' / 'tuned').rglob('*-[ABC].yaml'))
+
+
+@pytest.mark.parametrize('overlay', COMMITTED, ids=lambda p: str(p.relative_to(ROOT / 'docs')))
+def test_the_committed_tuned_overlays_are_configurations_and_match_their_record(overlay):
+    """docs/tuned/ (the README's results): one overlay per observer and case, open loop and
+    (closed-loop/) feeding; each resolves, sets what its record's best trial set (with the
+    weights retrained there, which the observer accepts), and was tuned on its own case with
+    the budget every observer got."""
+    name, _, case = overlay.stem.rpartition('-')
+    record = json.loads(overlay.with_suffix('.tune.json').read_text())
+    cfg = resolve(str(overlay))                 # builds the observers: provenance checked
+    assert {k: cfg[name][k] for k in record['best']['overlay'] if k != 'weights'} == \
+        {k: v for k, v in record['best']['overlay'].items() if k != 'weights'}
+    if 'weights' in record['best']['overlay']:
+        assert cfg[name]['weights'] == str(overlay.parent / record['best']['overlay']['weights'])
     assert all(f['seed'] in TUNING_SEEDS for h in record['history'] for f in h['flights'])
-    assert record['trials'] == 30 and len(record['history']) == 30
+    assert record['cases'] == [case] and record['trials'] == 40 and len(record['history']) == 40
+    assert record['closed_loop'] == (overlay.parent.name == 'closed-loop')
+
+
+def test_every_observer_and_case_has_a_committed_tuned_overlay():
+    names = {p.stem for p in COMMITTED if p.parent.name == 'tuned'}
+    assert names == {f'{n}-{c}' for n in ('smo', 'ekf', 'mlnn', 'shlnn') for c in 'ABC'}

@@ -48,7 +48,10 @@ def test_a_live_change_gives_the_core_of_the_new_configuration(name, change, att
     _fly(core, 50, y0)
     state = np.array(core.x, dtype=float).copy()
     reconfigure(core, change)
-    fresh = _core(name, **change)
+    # (a fresh neural observer at other poles would refuse the shipped weights, trained at
+    # the default poles: a live change is not checked, issue 24)
+    accept = {'weights_mismatch': 'accept'} if name in ('mlnn', 'shlnn') else {}
+    fresh = _core(name, **change, **accept)
     for attribute in attributes:
         np.testing.assert_array_equal(np.asarray(getattr(core, attribute), dtype=float),
                                       np.asarray(getattr(fresh, attribute), dtype=float),

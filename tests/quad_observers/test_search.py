@@ -6,7 +6,7 @@ from quad_observers.search import (POSITION_ANGLE, SearchParam, SearchSpaceError
                                    dimensions, search_space_of, section_overlay)
 
 
-@pytest.mark.parametrize('name, size', [('smo', 8), ('ekf', 5), ('mlnn', 5), ('shlnn', 5)])
+@pytest.mark.parametrize('name, size', [('smo', 16), ('ekf', 5), ('mlnn', 7), ('shlnn', 7)])
 def test_builtin_spaces_hold_their_configured_setting(name, size):
     space = search_space_of(load_class(name))
     dims = dimensions(space)
@@ -50,3 +50,23 @@ def test_a_class_without_a_space_is_refused_clearly():
         pass
     with pytest.raises(SearchSpaceError, match='declares no search_space'):
         search_space_of(Bare)
+
+
+def test_every_built_in_vector_gain_is_searched_per_physical_channel_group():
+    """Poles and gains go their own way on x-y, z, phi-theta and psi (issue 24): z (thrust,
+    mass error) and psi (own inertia, no gust) are never tied to another channel."""
+    from quad_observers.ekf import ExtendedKalmanFilter
+    from quad_observers.nn_observer import MLNNObserver, SHLNNObserver
+    from quad_observers.search import CHANNEL_GROUPS
+    from quad_observers.smo import SlidingModeObserver
+    assert CHANNEL_GROUPS == {'xy': (0, 1), 'z': (2,), 'phi_theta': (3, 4), 'psi': (5,)}
+    vector_keys = {SlidingModeObserver: {'l1', 'l2', 'k1', 'k2'},
+                   MLNNObserver: {'observer_poles'}, SHLNNObserver: {'observer_poles'},
+                   ExtendedKalmanFilter: {'process_noise_accel'}}
+    for cls, keys in vector_keys.items():
+        grouped = {p.key: p.groups for p in search_space_of(cls) if p.key in keys}
+        assert grouped == {k: CHANNEL_GROUPS for k in keys}, cls
+        names = [d.name for d in dimensions(search_space_of(cls))]
+        for key in keys:
+            assert [n for n in names if n.startswith(key + '[')] == \
+                [f'{key}[{g}]' for g in CHANNEL_GROUPS]

@@ -18,6 +18,17 @@ def add_parser(sub) -> None:
     study.add_argument('--tuned', nargs='+', metavar='FILE',
                        help='quad tune overlays: each observer tuned against its default, '
                             'open loop and feeding, paired statistics (docs/tuning.md)')
+    study.add_argument('--wind-gains', metavar='G,G,...',
+                       help='with --tuned: the disturbance sweep, Table 4 of the tuned '
+                            'observers at each gust gain plant.wind.gain (1/s), e.g. '
+                            '1,0.3,0.1,0.03,0 (evaluate/disturbance.py)')
+    study.add_argument('--ablation', action='store_true',
+                       help='the MLNN ablation at equal poles (network, training, adaptation, '
+                            'the noise floor; default seeds 101-120; the issue\'s size is '
+                            '--duration 50; evaluate/ablation.py, docs/ablation.md)')
+    study.add_argument('--cases', help='with --ablation: e.g. A,B (default A,B,C)')
+    study.add_argument('--set', action='append', metavar='KEY=VALUE',
+                       help='with --ablation: set one configuration key of the flights')
     study.add_argument('--duration', type=float, default=100.0, help='flight length (s)')
     study.add_argument('--workers', type=int, default=2,
                        help='local cluster size (127.0.0.1; default 2)')
@@ -32,6 +43,14 @@ def run(args) -> int:
     from ..evaluate.study import markdown, run_study
     from ..evaluate.sweep import parse_seeds
     out = Path(args.out)
+    if args.ablation or args.cases or args.set:
+        from ..evaluate import ablation
+        if not args.ablation:
+            raise ConfigError('--cases and --set are options of --ablation')
+        return ablation.run_cli(args)
+    if args.wind_gains is not None:
+        from ..evaluate import disturbance_report
+        return disturbance_report.run_cli(args)
     if args.tuned:
         from ..evaluate import tuned_study
         if args.bag:

@@ -32,13 +32,16 @@ def add_parser(sub) -> None:
     tune.add_argument('--set', action='append', metavar='KEY=VALUE',
                       help='set one configuration key of the flights')
     tune.add_argument('--out', help='overlay file (default tuned/NAME.yaml)')
+    tune.add_argument('--no-retrain', action='store_true',
+                      help='a neural observer keeps its configured weights at the best setting '
+                           '(default: retrain them there, docs/tuning.md)')
     tune.add_argument('--quiet', action='store_true', help='no progress line')
     tune.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..evaluate.sweep import parse_seeds
-    from ..evaluate.tune import TuneSetup, run_tune, write_outputs
+    from ..evaluate.tune import TuneSetup, retrain_best, run_tune, write_outputs
     cases = [c.strip() for c in args.cases.split(',') if c.strip()]
     setup = TuneSetup(args.name, cases, parse_seeds(args.tuning_seeds), args.duration,
                       closed_loop=args.closed_loop, config=args.config, sets=args.set or ())
@@ -49,11 +52,19 @@ def run(args) -> int:
           file=sys.stderr)
     record = run_tune(setup, args.trials, args.seed, args.workers, args.scheduler, args.batch,
                       show_progress=not args.quiet)
+    if not args.no_retrain:
+        retrained = retrain_best(setup, record, out, args.workers, args.scheduler,
+                                 log=lambda text: print(text, file=sys.stderr))
+        if retrained:
+            print(f'quad tune {args.name}: weights retrained at the best setting: objective '
+                  f'{retrained["value"]:.6g} (configured weights reused: '
+                  f'{retrained["reused_value"]:.6g})', file=sys.stderr)
     files = write_outputs(record, out)
     default = record['default']
     print(f'best {record["best"]["value"]:.6g} at trial {record["best"]["trial"]}'
           + (f' (configured setting {default["value"]:.6g})' if default else '')
           + f'; {record["wall_s"]:.0f} s')
-    for key in ('overlay', 'trials', 'record', 'plot'):
-        print(f'  {key}: {files[key]}')
+    for key in ('overlay', 'trials', 'record', 'plot', 'weights'):
+        if key in files:
+            print(f'  {key}: {files[key]}')
     return 0

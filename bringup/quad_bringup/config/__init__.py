@@ -234,7 +234,8 @@ def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
         else:
             resolved[section] = copy.deepcopy(params)
     if config and config != 'default':
-        _overlay_file(resolved, load_parameter_file(_locate(config)))
+        path = _locate(config)
+        _overlay_file(resolved, weights_beside(load_parameter_file(path), path.parent))
     for assignment in sets:
         parts, value = parse_set(assignment)
         _overlay(resolved, _nest(parts, value), '', strict=parts[0] in resolved)
@@ -301,22 +302,37 @@ def check_seed(seed, seeds: range, what: str) -> int:
     return seed
 
 
+def weights_beside(sections: dict, folder: Path) -> dict:
+    """A configuration file's sections with each relative `weights` path made absolute
+    against the file's folder (so `quad tune`'s overlay names the weights it trained beside
+    it, wherever the command runs); 'shipped', 'none', 'zero' and absolute paths stay."""
+    from quad_observers.weights import WEIGHTS_KEYWORDS
+    out = {}
+    for name, params in sections.items():
+        weights = params.get('weights') if isinstance(params, dict) else None
+        if isinstance(weights, str) and weights not in WEIGHTS_KEYWORDS \
+                and not Path(weights).expanduser().is_absolute():
+            params = dict(params, weights=str((Path(folder) / weights).resolve()))
+        out[name] = params
+    return out
+
+
 def record_weights(cfg: dict, names=None) -> None:
     """Pin each running neural observer's weights file (or those of `names`): its sha256
     goes into the configuration (and so into the bag); the observer refuses a file with
-    another hash."""
-    from quad_observers.weights import file_sha256, resolve_path
+    another hash. `weights: none` and `zero` name no file (weights.NO_FILE)."""
+    from quad_observers.weights import NO_FILE, file_sha256, resolve_path
     for name in (active_observers(cfg) if names is None else names):
         section = cfg.get(name, {})
         source = section.get('weights')
-        if not isinstance(source, str) or source == 'none':
+        if not isinstance(source, str) or source in NO_FILE:
             continue
         path = resolve_path(source)
         if source != 'shipped':
             section['weights'] = str(path)         # the bag records where it was
         if not path.is_file():
             raise ConfigError(f'{name}.weights: file not found: {path} (make one with '
-                              f'`quad train --out FILE`, or set {name}.weights: none)')
+                              f'`quad train --out FILE`, or set {name}.weights: none or zero)')
         sha = file_sha256(path)
         if section.get('weights_sha256') and section['weights_sha256'] != sha:
             raise ConfigError(f'{name}.weights: {path} has sha256 {sha}, the configuration '

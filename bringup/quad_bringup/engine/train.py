@@ -17,6 +17,11 @@ plant, then used online with the adaptive update. Here:
   target (teacher forcing): the inputs have the distribution a well-trained observer sees.
 - Training: mean-squared error on normalised inputs and outputs, Adam back-propagation with
   seeded mini-batches; the output normalisation is folded into W_L, b_L afterwards.
+- Provenance (weights file format 2): each network entry records the observer settings its
+  inputs depended on (`variant_provenance`: cfg[kind]'s observer_poles and hidden_sizes, the
+  variant's input set and prior, the nominal vehicle's parameters for the nominal prior,
+  the data seeds); an observer configured otherwise refuses the entry
+  (quad_observers.nn_observer, `weights_mismatch`).
 
 The file is deterministic: the same configuration gives byte-identical weights files.
 """
@@ -28,7 +33,8 @@ import hashlib
 import numpy as np
 
 from quad_observers.nn import Network, train
-from quad_observers.nn_observer import (INPUT_SETS, MODEL_PRIORS, OUTPUT_NAMES, network_input,
+from quad_observers.nn_observer import (INPUT_SETS, MODEL_PRIORS, OUTPUT_NAMES,
+                                        configured_provenance, network_input,
                                         nominal_accelerations, output_error,
                                         structure_matrices)
 from quad_observers.weights import network_entry, write_weights_file
@@ -141,6 +147,15 @@ def fold_output_normalisation(network: Network, mean, scale) -> None:
     out.b = out.b * scale + mean
 
 
+def variant_provenance(cfg: dict, recipe: dict, variant: str) -> dict:
+    """The `provenance` of a variant's network entry: the settings its training inputs and
+    targets depended on (the poles and sizes of cfg[kind] at training time, the nominal
+    model of cfg['vehicle'] for the nominal prior) and the data seeds."""
+    kind, input_set, prior = parse_variant(variant)
+    return configured_provenance(dict(cfg[kind], vehicle=cfg['vehicle']), input_set, prior,
+                                 recipe['seeds'], recipe['validation_seeds'])
+
+
 def check_variants(cfg: dict, recipe: dict) -> None:
     """Every variant's observer section builds (poles, sizes, gains) before minutes of data."""
     from quad_observers.nn_observer import NeuralLuenbergerObserver
@@ -176,7 +191,8 @@ def run_training(cfg: dict, small: bool = False, log=print) -> dict:
         data_digest.update(digest)
         kind, input_set, prior = parse_variant(variant)
         networks[variant] = network_entry(network, z_mean, z_scale, INPUT_SETS[input_set],
-                                          OUTPUT_NAMES, fit)
+                                          OUTPUT_NAMES, fit,
+                                          variant_provenance(cfg, recipe, variant))
         log(f'quad train: {variant}: {network.parameter_count} parameters, validation R^2 '
             + ', '.join(f'{n} {r:.3f}' for n, r in zip(OUTPUT_NAMES, fit['validation_r2'])))
     return {
@@ -285,4 +301,20 @@ def train_to_file(cfg: dict, out, small: bool = False, log=print) -> str:
     return write_weights_file(out, doc)
 
 
-__all__ = ['run_training', 'train_to_file']
+def train_at_setting(cfg: dict, kind: str, section: dict, out, log=print,
+                     small: bool = False) -> str:
+    """Weights for one observer setting: `quad train`'s recipe on `cfg`, with the `kind`
+    section (mlnn, shlnn) replaced by `section` and only the variant that section runs
+    (kind/input_set/model_prior); returns the file's sha256. What `quad tune` retrains at its
+    best setting and `quad study --tuned` at an overlay's."""
+    cfg = copy.deepcopy(cfg)
+    cfg[kind] = {k: copy.deepcopy(v) for k, v in section.items() if k in cfg[kind]}
+    variant = f'{kind}/{section["input_set"]}/{section["model_prior"]}'
+    parse_variant(variant)
+    cfg['training']['variants'] = [variant]
+    if small:
+        cfg['training']['small']['variants'] = [variant]
+    return train_to_file(cfg, out, small=small, log=log)
+
+
+__all__ = ['run_training', 'train_at_setting', 'train_to_file']

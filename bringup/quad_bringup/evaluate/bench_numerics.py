@@ -25,7 +25,7 @@ from pathlib import Path
 
 from ..config import resolve
 
-#: The study the projection is for: `quad study --tuned docs/tuned/*.yaml --seeds 101-120
+#: The study the projection is for: `quad study --tuned docs/tuned/ --seeds 101-120
 #: --duration 50` (docs/study-tuned.md): 540 flights of 50 s.
 STUDY_FLIGHTS, STUDY_DURATION_S = 540, 50.0
 CORES = ('plant', 'controller', 'ekf', 'mlnn', 'shlnn', 'smo')
@@ -159,17 +159,17 @@ def lean_sweep(workers: int, flights: int, duration_s: float) -> dict:
 
 def study_group_seconds(duration_s: float) -> tuple[float, int] | None:
     """Wall seconds of one case and seed of the tuned study (`quad study --tuned
-    docs/tuned/*.yaml`: the open-loop flight with every observer at both settings, and each
+    docs/tuned/`: the open-loop flight with every observer at both settings, and each
     observer feeding at each setting), flown here one after another as the study's workers
     fly them (lean, scored in memory), and the number of its flights; None without the
     repository's docs/tuned files."""
     from .study import flight_config
     from .sweep import score_in_memory
     from .tuned_study import jobs, load_tuned
-    files = sorted((Path(__file__).resolve().parents[3] / 'docs' / 'tuned').glob('*.yaml'))
-    if not files:
+    folder = Path(__file__).resolve().parents[3] / 'docs' / 'tuned'
+    if not list(folder.glob('*.yaml')):
         return None
-    group = jobs(load_tuned(files), [101], duration_s, cases='A')
+    group = jobs(load_tuned([folder]), [101], duration_s, cases='A')
     t0 = time.perf_counter()
     for job in group:
         score_in_memory(flight_config(job))

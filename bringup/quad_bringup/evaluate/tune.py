@@ -19,9 +19,17 @@
   second EKF instance, `ekf_feed`, when NAME is the EKF). `--closed-loop`: NAME feeds the
   controller; the objective is the mean 3D tracking RMSE (m), a flight that did not complete
   (diverged or aborted) counting DIVERGED_RMSE_M.
+- Neural observers: their offline weights depend on settings the search moves (the
+  class's `weights_depend_on`, e.g. the poles that shape the training inputs). Trials reuse
+  the configured weights, accepted explicitly (`weights_mismatch: accept`); retraining
+  inside every trial would cost a `quad train` per trial. After the search, `retrain_best`
+  trains weights at the best setting (`quad train`'s recipe, the one variant the observer
+  runs), scores the best trial's flights again with them and records both values, so the
+  record measures what the reuse cost; the overlay then names the retrained file.
 Outputs (`write_outputs`): the overlay FILE that `quad fly --config FILE` accepts, and beside
 it FILE's stem + `.trials.csv` (every trial), `.tune.json` (the whole record: space,
-objective, flights, best value per trial count) and `.history.png`.
+objective, flights, best value per trial count), `.history.png`, and for a retrained
+neural observer `.weights.json` (named in the overlay relative to it).
 """
 from __future__ import annotations
 
@@ -86,6 +94,8 @@ class TuneSetup:
         else:
             self.feedback, extra = OPEN_LOOP_FEEDBACK, [OPEN_LOOP_FEEDBACK]
         self.section = copy.deepcopy(base[name])
+        self.config, self.sets = config, list(sets)
+        self._differences: dict = {}       # overlay -> moved_weight_settings
         flight_sets = list(sets) + [f'run.observers=[{",".join([name] + extra)}]',
                                     f'controller.feedback={self.feedback}',
                                     'run.truth_oracle=false']
@@ -106,11 +116,33 @@ class TuneSetup:
                 cfg['run']['seed'] = seed       # the tuning range (resolve refuses it as a run seed)
                 self.flights.append(cfg)
 
-    def trial_config(self, flight: dict, point: dict) -> dict:
-        """One flight's configuration with NAME's section set to the point."""
+    def trial_config(self, flight: dict, point: dict, weights: str | None = None) -> dict:
+        """One flight's configuration with NAME's section set to the point: with its
+        configured weights, accepted where the point moves what they depend on (module
+        docstring), or with `weights`, a file trained at the point."""
         cfg = copy.deepcopy(flight)
-        cfg[self.name].update(self.overlay(point))
+        overlay = self.overlay(point)
+        cfg[self.name].update(overlay)
+        if weights is not None:
+            cfg[self.name].update(weights=str(weights), weights_sha256='')
+        elif self.moved_weight_settings(overlay):
+            cfg[self.name]['weights_mismatch'] = 'accept'
         return cfg
+
+    def moved_weight_settings(self, overlay: dict) -> list[str]:
+        """Where NAME's configured weights were trained at other settings than NAME's section
+        with the overlay asks for (the class's `weights_differences`; none for an observer
+        without offline weights, or one configured without a weights file)."""
+        from quad_observers.registry import load_class, observer_config
+        differences = getattr(load_class(self.class_spec), 'weights_differences', None)
+        if differences is None:
+            return []
+        key = json.dumps(overlay, sort_keys=True)
+        if key not in self._differences:
+            cfg = copy.deepcopy(self.flights[0])
+            cfg[self.name].update(copy.deepcopy(overlay))
+            self._differences[key] = differences(observer_config(cfg, self.name))
+        return self._differences[key]
 
     def overlay(self, point: dict) -> dict:
         """NAME's section keys the point sets."""
@@ -231,6 +263,48 @@ def run_tune(setup: TuneSetup, trials: int, seed: int, workers: int = 1,
     }
 
 
+def retrain_best(setup: TuneSetup, record: dict, out, workers: int = 1,
+                 scheduler: str | None = None, log=print, small: bool = False) -> dict | None:
+    """Train weights at the best setting and score the best trial's flights with them
+    (module docstring); adds record['best']['retrained'] and the weights file's name to the
+    overlay. None when the best point moves nothing the weights depend on. `small`: the
+    quick recipe (training.small), for tests."""
+    from quad_observers.registry import load_class
+    from ..config import resolve
+    from ..engine.train import train_at_setting
+    best = record['best']
+    moved = setup.moved_weight_settings(best['overlay'])
+    if not moved:
+        return None
+    cfg = resolve(setup.config, setup.sets, pin_weights=False)
+    weights = side_files(Path(out))['weights']
+    started = time.perf_counter()
+    sha = train_at_setting(cfg, load_class(setup.class_spec).kind,
+                           dict(cfg[setup.name], **copy.deepcopy(best['overlay'])), weights, log,
+                           small=small)
+    trained_s = time.perf_counter() - started
+    point = history_params(record, best['trial'])
+    jobs = [{'trial': best['trial'], 'name': setup.name, 'closed_loop': setup.closed_loop,
+             'config': setup.trial_config(flight, point, weights=weights.resolve())}
+            for flight in setup.flights]
+    with dask_client(scheduler, workers) as client:
+        flights = client.gather(client.map(trial_task, jobs, pure=False))
+    value = float(sum(f['value'] for f in flights) / len(flights))
+    doc = json.loads(weights.read_text())
+    (entry,) = doc['networks'].values()
+    best['retrained'] = {'weights': weights.name, 'sha256': sha, 'moved': moved,
+                         'value': value, 'reused_value': best['value'],
+                         'training_wall_s': trained_s, 'flights': flights,
+                         'validation_r2': entry['fit']['validation_r2']}
+    best['overlay'] = dict(best['overlay'], weights=weights.name)
+    return best['retrained']
+
+
+def history_params(record: dict, trial: int) -> dict:
+    (entry,) = [h for h in record['history'] if h['trial'] == trial]
+    return entry['params']
+
+
 def overlay_text(record: dict) -> str:
     """The overlay file: NAME's tuned keys (and a user class's registration), in the
     parameter-file format `quad fly --config FILE` reads."""
@@ -247,6 +321,12 @@ def overlay_text(record: dict) -> str:
             f'# cases {",".join(record["cases"])}, tuning seeds {record["tuning_seeds"]}, '
             f'{record["duration_s"]:g} s flights, {record["sampler"]}, batches of '
             f'{record["batch"]}']
+    retrained = record['best'].get('retrained')
+    if retrained:
+        moved = ', '.join(text.split()[0] for text in retrained['moved'])
+        head.append(f'# weights retrained at this setting ({moved}): '
+                    f'objective {retrained["value"]:.6g} with them, {retrained["reused_value"]:.6g} '
+                    'with the configured weights reused')
     return '\n'.join(head) + '\n' + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
 
 
@@ -286,7 +366,7 @@ def history_plot(record: dict, path: Path) -> None:
 def side_files(out: Path) -> dict:
     stem = out.with_suffix('')
     return {'trials': Path(f'{stem}.trials.csv'), 'record': Path(f'{stem}.tune.json'),
-            'plot': Path(f'{stem}.history.png')}
+            'plot': Path(f'{stem}.history.png'), 'weights': Path(f'{stem}.weights.json')}
 
 
 def write_outputs(record: dict, out) -> dict:
@@ -297,5 +377,7 @@ def write_outputs(record: dict, out) -> dict:
     files['trials'].write_text(trials_csv(record))
     files['record'].write_text(json.dumps(record, indent=1, sort_keys=True) + '\n')
     history_plot(record, files['plot'])
+    if not record['best'].get('retrained'):
+        files.pop('weights')
     return dict(files, overlay=out)
 

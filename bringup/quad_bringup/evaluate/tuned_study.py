@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from ..config import ConfigError
+from ..config import ConfigError, weights_beside
 from .paired import compare_scores, compare_values, with_holm
 from .summary import STATES, summarise
 from .sweep import run_sweep
@@ -35,41 +35,147 @@ TUNED_SEEDS = '101-120'
 SUFFIX = '_tuned'
 OPEN_LOOP = 'open loop (EKF feedback)'
 BUILTIN = ('mlnn', 'shlnn', 'ekf', 'smo')
+CASES = ('A', 'B', 'C')
 #: The paper's claimed ordering, tested pair by pair at the tuned settings (and the EKF).
 ORDER_PAIRS = [('mlnn', 'shlnn'), ('shlnn', 'smo'), ('mlnn', 'smo'), ('ekf', 'smo'),
                ('ekf', 'mlnn'), ('ekf', 'shlnn')]
 
 
-def load_tuned(files) -> dict:
-    """{observer: {'class', 'overlay', 'file'}} of `quad tune` overlay files; ConfigError
-    for a file that is not one (one observer section) or two files for one observer."""
+#: The key of an overlay that applies to every case (a FILE given without CASE:).
+ALL_CASES = '*'
+
+
+def split_case(item: str) -> tuple[str, str]:
+    """'B:tuned/mlnn-B.yaml' -> ('B', 'tuned/mlnn-B.yaml'); a plain FILE -> (ALL_CASES, FILE)."""
+    head, sep, rest = str(item).partition(':')
+    if sep and head in CASES:
+        return head, rest
+    return ALL_CASES, str(item)
+
+
+def _read_overlay(file: str) -> tuple[str, str, dict]:
+    """(observer name, MODULE:CLASS, ros__parameters) of one `quad tune` overlay file."""
     from quad_observers.registry import BUILTIN as CLASSES
-    tuned = {}
-    for file in files:
-        path = Path(file)
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f'--tuned {file}: cannot read it: {exc}') from None
-        if not isinstance(doc, dict):
-            raise ConfigError(f'--tuned {file}: not a quad tune overlay (a YAML mapping)')
-        sections = {k: v for k, v in doc.items() if k != 'run'}
-        if len(sections) != 1:
-            raise ConfigError(f'--tuned {file}: a quad tune overlay has one observer section, '
-                              f'found {sorted(sections)}')
-        (name, body), = sections.items()
-        params = body.get('ros__parameters') if isinstance(body, dict) else None
-        if not isinstance(params, dict):
-            raise ConfigError(f'--tuned {file}: section {name!r} has no ros__parameters mapping')
-        classes = ((doc.get('run') or {}).get('ros__parameters') or {}).get('observer_classes', {})
-        spec = classes.get(name) or CLASSES.get(name)
-        if spec is None:
-            raise ConfigError(f'--tuned {file}: {name!r} is neither built in nor given a class '
-                              '(run.observer_classes)')
-        if name in tuned:
-            raise ConfigError(f'--tuned: {name} is tuned by both {tuned[name]["file"]} and {file}')
-        tuned[name] = {'class': spec, 'overlay': params, 'file': str(path)}
+    path = Path(file)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'--tuned {file}: cannot read it: {exc}') from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f'--tuned {file}: not a quad tune overlay (a YAML mapping)')
+    sections = {k: v for k, v in doc.items() if k != 'run'}
+    if len(sections) != 1:
+        raise ConfigError(f'--tuned {file}: a quad tune overlay has one observer section, '
+                          f'found {sorted(sections)}')
+    (name, body), = sections.items()
+    params = body.get('ros__parameters') if isinstance(body, dict) else None
+    if not isinstance(params, dict):
+        raise ConfigError(f'--tuned {file}: section {name!r} has no ros__parameters mapping')
+    classes = ((doc.get('run') or {}).get('ros__parameters') or {}).get('observer_classes', {})
+    spec = classes.get(name) or CLASSES.get(name)
+    if spec is None:
+        raise ConfigError(f'--tuned {file}: {name!r} is neither built in nor given a class '
+                          '(run.observer_classes)')
+    params = weights_beside({name: params}, path.parent)[name]
+    if 'weights' in params and 'weights_sha256' not in params:
+        params['weights_sha256'] = ''     # its own file, pinned when the flight is configured
+    return name, spec, params
+
+
+def expand_folders(items) -> list[str]:
+    """Each folder among the --tuned items becomes its overlays: NAME-CASE.yaml as
+    'CASE:path' (CASE one of A, B, C), any other *.yaml as a plain (every-case) file."""
+    out = []
+    for item in items:
+        path = Path(str(item))
+        if not path.is_dir():
+            out.append(str(item))
+            continue
+        for file in sorted(path.glob('*.yaml')):
+            stem, _, case = file.stem.rpartition('-')
+            out.append(f'{case}:{file}' if stem and case in CASES else str(file))
+    return out
+
+
+def load_tuned(files) -> dict:
+    """{observer: {'class', 'cases': {CASE or ALL_CASES: {'overlay', 'file'}}}} of `quad tune`
+    overlay files, each `FILE` (every case), `CASE:FILE` (that case's, tuned on it with
+    `quad tune --cases CASE`) or a folder of them (`expand_folders`); ConfigError for a file
+    that is not an overlay (one observer section), two files for one observer and case, or
+    one class under two names."""
+    tuned: dict = {}
+    for item in expand_folders(files):
+        case, file = split_case(item)
+        name, spec, params = _read_overlay(file)
+        entry = tuned.setdefault(name, {'class': spec, 'cases': {}})
+        if entry['class'] != spec:
+            raise ConfigError(f'--tuned {file}: {name} is {spec} here and {entry["class"]} in '
+                              'another file')
+        if case in entry['cases']:
+            where = 'every case' if case == ALL_CASES else f'case {case}'
+            raise ConfigError(f'--tuned: {name} is tuned for {where} by both '
+                              f'{entry["cases"][case]["file"]} and {file}')
+        entry['cases'][case] = {'overlay': params, 'file': str(file)}
     return tuned
+
+
+def tuned_overlay(tuned: dict, name: str, case: str) -> dict:
+    """The overlay of `name` for `case`: the case's own file, else the every-case one;
+    ConfigError if neither was given."""
+    cases = tuned[name]['cases']
+    chosen = cases.get(case) or cases.get(ALL_CASES)
+    if chosen is None:
+        raise ConfigError(f'--tuned: {name} has overlays for cases {sorted(cases)} but none '
+                          f'for case {case} (give {case}:FILE or a FILE for every case)')
+    return chosen['overlay']
+
+
+def tuned_instances(tuned: dict, case: str) -> dict:
+    """{'<name>_tuned': (MODULE:CLASS, name, overlay)} for case `case`: the study.flight_config
+    instances of the tuned observers."""
+    return {f'{n}{SUFFIX}': (t['class'], n, tuned_overlay(tuned, n, case))
+            for n, t in tuned.items()}
+
+
+def retrain_where_moved(tuned: dict, folder: Path, log=print, small: bool = False) -> list[dict]:
+    """Weights for every tuned neural overlay that moves a setting its observer's weights
+    depend on (the class's `weights_depend_on`: the poles that shape the training inputs)
+    and names no weights file of its own: trained at that setting (`quad train`'s recipe, the
+    observer's one variant) into FOLDER/<name>-<case>.json, one training per distinct
+    setting, and set in the overlay. `quad tune` already names the weights it retrained; an
+    overlay written by hand or with --no-retrain gets them here; one that accepts the
+    mismatch (`weights_mismatch: accept`) keeps its weights. Returns what was trained
+    (`small`: the quick recipe, for tests)."""
+    from quad_observers.registry import load_class, observer_config
+    from ..config import resolve
+    from ..engine.train import train_at_setting
+    base = resolve(None, pin_weights=False)
+    done: dict = {}
+    trained = []
+    for name, entry in tuned.items():
+        cls = load_class(entry['class'])
+        if not hasattr(cls, 'weights_differences'):
+            continue
+        for case, chosen in entry['cases'].items():
+            overlay = chosen['overlay']
+            cfg = copy.deepcopy(base)
+            cfg[name] = dict(cfg.get(name, {}), **copy.deepcopy(overlay))
+            moved = cls.weights_differences(observer_config(cfg, name))
+            if not moved or 'weights' in overlay or overlay.get('weights_mismatch') == 'accept':
+                continue
+            section = cfg[name]
+            key = json.dumps([cls.kind] + [section.get(k) for k in cls.weights_depend_on],
+                             sort_keys=True)
+            if key not in done:
+                path = folder / f'{name}-{"all" if case == ALL_CASES else case}.json'
+                log(f'quad study --tuned: retraining {name} ({"; ".join(moved)}) -> {path}')
+                sha = train_at_setting(base, cls.kind, section, path, log=lambda text: None,
+                                       small=small)
+                done[key] = {'observer': name, 'case': case, 'moved': moved,
+                             'weights': str(path.resolve()), 'sha256': sha}
+                trained.append(done[key])
+            overlay.update(weights=done[key]['weights'], weights_sha256='')
+    return trained
 
 
 def feeding_group(name: str, tuned: bool) -> str:
@@ -84,9 +190,9 @@ def jobs(tuned: dict, seeds, duration_s, cases='ABC') -> list[dict]:
     """The study's flights (module docstring), as evaluate.study.flight_config jobs."""
     names = observers_of(tuned)
     user = [f'run.observer_classes.{n}={tuned[n]["class"]}' for n in names if n not in BUILTIN]
-    instances = {f'{n}{SUFFIX}': (t['class'], n, t['overlay']) for n, t in tuned.items()}
     out = []
     for case in cases:
+        instances = tuned_instances(tuned, case)
         for seed in seeds:
             common = dict(case=case, seed=seed, duration_s=duration_s)
             out.append(dict(common, group=OPEN_LOOP, instances=instances,
@@ -173,7 +279,7 @@ def _cell(row: dict) -> str:
             f"{row['wins_a']}/{row['n']}" + (f' p={p:.2g}' if p is not None else '') + star)
 
 
-def _comparison_table(result: dict, title: str) -> list[str]:
+def comparison_table(result: dict, title: str) -> list[str]:
     rows = result['comparisons'] if isinstance(result, dict) else result
     pairs = list(dict.fromkeys((r['a'], r['b']) for r in rows))
     lines = [f'### {title}', '',
@@ -208,7 +314,7 @@ def _tracking_table(rows: list[dict], title: str) -> list[str]:
     return lines + ['']
 
 
-def _mse_table(summary: dict, names: list[str]) -> list[str]:
+def mse_table(summary: dict, names: list[str]) -> list[str]:
     lines = []
     for case in summary.get('cases', []):
         mse = summary['mse'].get(case, {})
@@ -238,12 +344,12 @@ def markdown(study: dict) -> str:
     for n in observers_of(tuned):
         names += [n] + ([f'{n}{SUFFIX}'] if n in tuned else [])
     analysis = study['analysis']
-    lines = _mse_table(study['summary'].get(OPEN_LOOP, {}), names)
-    lines += _comparison_table(analysis['tuned_vs_default'],
+    lines = mse_table(study['summary'].get(OPEN_LOOP, {}), names)
+    lines += comparison_table(analysis['tuned_vs_default'],
                                'Open loop: each observer tuned against its default')
-    lines += _comparison_table(analysis['between_observers_tuned'],
+    lines += comparison_table(analysis['between_observers_tuned'],
                                'Open loop: between observers, each at its tuned setting')
-    lines += _comparison_table(analysis['between_observers_default'],
+    lines += comparison_table(analysis['between_observers_default'],
                                'Open loop: between observers, at their defaults')
     lines += _tracking_table(analysis['tracking_tuned_vs_default'],
                              'Feeding the controller: tuned against default')
@@ -260,11 +366,12 @@ def run_tuned_study(files, seeds, duration_s, out, workers: int, scheduler=None,
     tuned = load_tuned(files)
     if not tuned:
         raise ConfigError('--tuned needs at least one quad tune overlay file')
+    out = Path(out)
+    retrained = retrain_where_moved(tuned, out / 'weights')
     planned = jobs(tuned, seeds, duration_s, cases)
     todo = {run_folder_name(job): job for job in planned}
     tasks = [{'name': name, 'config': flight_config(job), 'engine': 'inprocess', 'bag': False,
               'shared_dir': None} for name, job in todo.items()]
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sweep = run_sweep(tasks, out / 'flights', scheduler, workers, show_progress=show_progress,
                       label='quad study --tuned')
@@ -277,7 +384,7 @@ def run_tuned_study(files, seeds, duration_s, out, workers: int, scheduler=None,
     summaries = {group: summarise(group_scores) for group, group_scores in groups.items()}
     for score in scores:                            # instances' sections are not JSON-heavy
         score['job'].pop('instances', None)
-    study = {'tuned': tuned, 'seeds': list(seeds), 'duration_s': duration_s,
+    study = {'tuned': tuned, 'retrained': retrained, 'seeds': list(seeds), 'duration_s': duration_s,
              'flights': scores, 'summary': summaries, 'failures': sweep['failures'],
              'throughput': {'wall_s': sweep['wall_s'], 'sim_s': sweep['sim_s']}}
     study['analysis'] = analyse(scores, tuned)

@@ -30,8 +30,12 @@ mlnn:
     # network (the network learns what the nominal model misses). The literal form does not
     # fly the vehicle as feedback with the paper's inputs (docs/configuration.md "model_prior"), so nominal is the default.
     model_prior: nominal
-    weights: shipped            # shipped (made by `quad train`) | none (small random) | FILE
+    weights: shipped            # shipped (made by `quad train`) | none (small random) | zero | FILE
     weights_sha256: ''          # filled in when the run is configured; recorded in the bag
+    # A weights entry records the settings it was trained at (observer_poles, hidden_sizes,
+    # input_set, model_prior, nominal vehicle); at construction the observer refuses an entry
+    # trained at other ones (refuse), or loads it and records the differences (accept).
+    weights_mismatch: refuse    # refuse | accept
     # F_M is not given in the paper: a double pole per channel (rad/s), chosen by measurement.
     observer_poles: [5.0, 5.0, 5.0, 3.0, 3.0, 3.0]
     adapt: true                 # online modified back-propagation, eq. (16)-(18)
@@ -56,6 +60,7 @@ shlnn:
     model_prior: nominal
     weights: shipped
     weights_sha256: ''
+    weights_mismatch: refuse
     observer_poles: [5.0, 5.0, 5.0, 3.0, 3.0, 3.0]
     adapt: true
     learning_rate_hidden: 248.0
