@@ -24,17 +24,15 @@ OUT/flights/<run folder>/ (the sweep's score files per flight, no bags).
 """
 from __future__ import annotations
 
-import copy
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 from ..config import ConfigError, resolve
 from .paired import compare_scores
 from .summary import STATES, summarise
-from .sweep import parse_seeds, run_sweep
+from .sweep import parse_seeds, report_failures
 
 ABLATION_SEEDS = '101-120'
 CASES = ('A', 'B', 'C')
@@ -292,26 +290,15 @@ def run_ablation(seeds, duration_s, out, workers: int, scheduler=None, cases=CAS
     """Flies the ablation (`jobs`) on the sweep's engine (in-process, bagless, Dask on
     127.0.0.1 unless `scheduler`), writes OUT/ablation.json, OUT/ablation.md and
     OUT/noise-floor.png; returns ablation.json's content."""
-    from .study import flight_config, run_folder_name
+    from .study import fly_jobs
     started = time.perf_counter()
     planned = jobs(seeds, duration_s, cases, sets)
-    todo = {run_folder_name(job): job for job in planned}
-    configs = {name: flight_config(job) for name, job in todo.items()}
-    tasks = [{'name': name, 'config': configs[name], 'engine': 'inprocess', 'bag': False,
-              'shared_dir': None} for name in todo]
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sweep = run_sweep(tasks, out / 'flights', scheduler, workers, show_progress=show_progress,
-                      label='quad study --ablation')
-    flown = {r['name']: r['score'] for r in sweep['results']}
-    scores = []
-    for name, job in todo.items():
-        if name in flown:
-            job = {k: v for k, v in job.items() if k != 'instances'}
-            scores.append(dict(flown[name], job=copy.deepcopy(job), bag=name))
+    sweep, scores, configs = fly_jobs(planned, out, scheduler, workers, show_progress,
+                                      'quad study --ablation')
     floors = {}
-    for name, job in todo.items():
-        floors.setdefault(job['case'], floors_of(configs[name]))
+    for cfg in configs.values():
+        floors.setdefault(cfg['run']['case'], floors_of(cfg))
     summary = summarise(scores)
     doc = {'kind': 'quadsitl ablation', 'command': command, 'poles': planned[0]['poles'],
            'cases': list(cases), 'seeds': list(seeds), 'duration_s': duration_s,
@@ -320,7 +307,7 @@ def run_ablation(seeds, duration_s, out, workers: int, scheduler=None, cases=CAS
            'flights': scores, 'summary': summary,
            'comparisons': compare_scores(scores, list(PAIRS)),
            'floors': floors, 'floor_table': floor_rows(summary, floors),
-           'failures': sweep['failures'], 'flight_count': len(tasks),
+           'failures': sweep['failures'], 'flight_count': len(configs),
            'sweep_wall_s': sweep['wall_s'], 'sim_s': sweep['sim_s'],
            'figure': 'noise-floor.png'}
     figure(doc, out / 'noise-floor.png')
@@ -357,8 +344,4 @@ def run_cli(args) -> int:
                        cases=cases, sets=args.set or (), show_progress=not args.quiet,
                        command=command_text(args, cases, seeds))
     print(markdown(doc))
-    print(f"quad study --ablation: {doc['flight_count']} flights, {len(doc['failures'])} "
-          f"failed, {doc['wall_s']:.0f} s -> {args.out}", file=sys.stderr)
-    for failure in doc['failures']:
-        print(f"  failed: {failure['name']}: {failure['error']}", file=sys.stderr)
-    return 1 if doc['failures'] else 0
+    return report_failures('quad study --ablation', doc, args.out)

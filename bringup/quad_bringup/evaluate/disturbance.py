@@ -30,7 +30,6 @@ Statistics:
 """
 from __future__ import annotations
 
-import copy
 import json
 import math
 import time
@@ -39,7 +38,6 @@ from pathlib import Path
 from ..config import ConfigError
 from .paired import compare_scores
 from .summary import STATES, summarise
-from .sweep import run_sweep
 from .tuned_study import (OPEN_LOOP, ORDER_PAIRS, load_tuned, observers_of, retrain_where_moved,
                           setting, tuned_instances)
 
@@ -295,7 +293,7 @@ def run_disturbance(files, gains, seeds, duration_s, out, workers: int, schedule
                     show_progress: bool = True, cases=CASES, command: str | None = None) -> dict:
     """Flies the sweep (`jobs`) on the sweep's engine (bagless), writes OUT/flights/<name>/
     and OUT/disturbance.json; returns its content (the report: disturbance_report)."""
-    from .study import flight_config, run_folder_name
+    from .study import fly_jobs
     started = time.perf_counter()
     gains = [float(g) for g in gains]
     if not gains:
@@ -311,20 +309,8 @@ def run_disturbance(files, gains, seeds, duration_s, out, workers: int, schedule
     # trained at its setting first (OUT/weights/)
     retrained = retrain_where_moved(tuned, out / 'weights')
     cases = ''.join(cases)
-    planned = jobs(tuned, gains, seeds, duration_s, cases)
-    todo = {run_folder_name(job): job for job in planned}
-    if len(todo) != len(planned):       # pragma: no cover - gain_text is exact
-        raise ConfigError('--wind-gains: two gains would share a run folder')
-    tasks = [{'name': name, 'config': flight_config(job), 'engine': 'inprocess', 'bag': False,
-              'shared_dir': None} for name, job in todo.items()]
-    out.mkdir(parents=True, exist_ok=True)
-    sweep = run_sweep(tasks, out / 'flights', scheduler, workers, show_progress=show_progress,
-                      label='quad study --wind-gains')
-    flown = {r['name']: r['score'] for r in sweep['results']}
-    scores = [dict(flown[name], job=copy.deepcopy(job), bag=name)
-              for name, job in todo.items() if name in flown]
-    for score in scores:                            # the overlays are in 'tuned'
-        score['job'].pop('instances', None)
+    sweep, scores, _ = fly_jobs(jobs(tuned, gains, seeds, duration_s, cases), out, scheduler,
+                                workers, show_progress, 'quad study --wind-gains')
     names = observers_of(tuned)
     pairs = [(setting(a, tuned), setting(b, tuned)) for a, b in ORDER_PAIRS
              if a in names and b in names]

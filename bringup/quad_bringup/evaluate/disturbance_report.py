@@ -200,12 +200,8 @@ def figure(doc: dict, path) -> None:
     for ax in axes[3:]:
         ax.set_xlabel('wind gain k_w (1/s); shaded: axis break, square: gain 0',
                       fontsize=9)
-    handles, labels = [], []
-    for ax in axes:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
+    from .plot import unique_legend
+    handles, labels = unique_legend(axes)
     fig.legend(handles, labels, loc='lower center', ncol=min(len(labels), 8), fontsize=8,
                frameon=False)
     n = len(doc['seeds'])
@@ -239,9 +235,7 @@ def run_cli(args) -> int:
     """`quad study --tuned FILE... --wind-gains G,...` (cli/study.py): flies the sweep, prints
     disturbance.md; exit 1 if a flight failed. ConfigError (exit 2) for bad --wind-gains,
     no --tuned, or --bag."""
-    import sys
-
-    from .sweep import parse_seeds
+    from .sweep import parse_seeds, report_failures
     from .tuned_study import TUNED_SEEDS
     gains = parse_gains(args.wind_gains)
     if not args.tuned:
@@ -256,8 +250,4 @@ def run_cli(args) -> int:
                           command=command_text(args, gains, seeds))
     write_report(doc, args.out)
     print(markdown(doc))
-    print(f"quad study --wind-gains: {doc['flight_count']} flights, {len(doc['failures'])} "
-          f"failed, {doc['wall_s']:.0f} s -> {args.out}", file=sys.stderr)
-    for failure in doc['failures']:
-        print(f"  failed: {failure['name']}: {failure['error']}", file=sys.stderr)
-    return 1 if doc['failures'] else 0
+    return report_failures('quad study --wind-gains', doc, args.out)

@@ -192,13 +192,20 @@ def _title_maker(data: FlightData, every: int, rate_hz):
     return lambda what: f'{first}{what}\n{second}'
 
 
-def _finish(fig, axes, title, empty_note=None):
+def unique_legend(axes) -> tuple[list, list]:
+    """The handles and labels of every axis, each label once (one legend for a figure)."""
     handles, labels = [], []
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
+    return handles, labels
+
+
+def _finish(fig, axes, title, empty_note=None):
+    handles, labels = unique_legend(axes)
+    for ax in axes:
         if empty_note and not any(not ln.get_label().startswith('_') for ln in ax.lines):
             ax.text(0.5, 0.5, empty_note, transform=ax.transAxes, ha='center', va='center',
                     fontsize=8, color='0.4')

@@ -210,6 +210,30 @@ def markdown(summaries: dict) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def fly_jobs(planned: list[dict], out, scheduler, workers: int, show_progress: bool,
+             label: str) -> tuple[dict, list[dict], dict]:
+    """The studies' common run (`quad study --tuned`, `--wind-gains`, `--ablation`): each job
+    (`flight_config`'s) flown on the sweep's engine, in-process and bagless, into
+    OUT/flights/<run_folder_name>/. Returns the sweep's result, the flown jobs' scores in the
+    order of `planned`, each with its job (its instances left out: the overlays are recorded
+    beside) and its run folder's name as 'bag', and the flights' configurations by name."""
+    todo = {run_folder_name(job): job for job in planned}
+    if len(todo) != len(planned):
+        raise ValueError(f'{label}: two flights would share a run folder')
+    configs = {name: flight_config(job) for name, job in todo.items()}
+    tasks = [{'name': name, 'config': configs[name], 'engine': 'inprocess', 'bag': False,
+              'shared_dir': None} for name in todo]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sweep = run_sweep(tasks, out / 'flights', scheduler, workers, show_progress=show_progress,
+                      label=label)
+    flown = {r['name']: r['score'] for r in sweep['results']}
+    scores = [dict(flown[name], bag=name,
+                   job=copy.deepcopy({k: v for k, v in job.items() if k != 'instances'}))
+              for name, job in todo.items() if name in flown]
+    return sweep, scores, configs
+
+
 def run_study(seeds: list[int], duration_s: float, out, workers: int,
               scheduler: str | None = None, bag: bool = False,
               show_progress: bool = True) -> dict:

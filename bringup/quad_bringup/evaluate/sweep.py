@@ -232,3 +232,13 @@ def write_summary(out: Path, sweep: dict) -> dict:
     (out / 'summary.json').write_text(json.dumps(summary, indent=1, sort_keys=True) + '\n')
     (out / 'table.md').write_text(format_summary_table(summary))
     return summary
+
+
+def report_failures(label: str, doc: dict, out) -> int:
+    """The studies' last words on stderr (flights, failures, wall time, where) and their exit
+    code: 1 if a flight failed, else 0. `doc` has flight_count, failures and wall_s."""
+    print(f"{label}: {doc['flight_count']} flights, {len(doc['failures'])} failed, "
+          f"{doc['wall_s']:.0f} s -> {out}", file=sys.stderr)
+    for failure in doc['failures']:
+        print(f"  failed: {failure['name']}: {failure['error']}", file=sys.stderr)
+    return 1 if doc['failures'] else 0

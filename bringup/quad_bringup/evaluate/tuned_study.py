@@ -28,7 +28,6 @@ import yaml
 from ..config import ConfigError, weights_beside
 from .paired import compare_scores, compare_values, with_holm
 from .summary import STATES, summarise
-from .sweep import run_sweep
 from .tune import DIVERGED_RMSE_M, flight_value
 
 TUNED_SEEDS = '101-120'
@@ -362,28 +361,18 @@ def run_tuned_study(files, seeds, duration_s, out, workers: int, scheduler=None,
                     show_progress: bool = True, cases='ABC') -> dict:
     """Flies the tuned study (`jobs`) on the sweep's engine (bagless), writes
     OUT/flights/<name>/, OUT/study.json and OUT/study.md; returns study.json's content."""
-    from .study import flight_config, run_folder_name
+    from .study import fly_jobs
     tuned = load_tuned(files)
     if not tuned:
         raise ConfigError('--tuned needs at least one quad tune overlay file')
     out = Path(out)
     retrained = retrain_where_moved(tuned, out / 'weights')
-    planned = jobs(tuned, seeds, duration_s, cases)
-    todo = {run_folder_name(job): job for job in planned}
-    tasks = [{'name': name, 'config': flight_config(job), 'engine': 'inprocess', 'bag': False,
-              'shared_dir': None} for name, job in todo.items()]
-    out.mkdir(parents=True, exist_ok=True)
-    sweep = run_sweep(tasks, out / 'flights', scheduler, workers, show_progress=show_progress,
-                      label='quad study --tuned')
-    flown = {r['name']: r['score'] for r in sweep['results']}
-    scores = [dict(flown[name], job=copy.deepcopy(job), bag=name)
-              for name, job in todo.items() if name in flown]
+    sweep, scores, _ = fly_jobs(jobs(tuned, seeds, duration_s, cases), out, scheduler, workers,
+                                show_progress, 'quad study --tuned')
     groups: dict = {}
     for score in scores:
         groups.setdefault(score['job']['group'], []).append(score)
     summaries = {group: summarise(group_scores) for group, group_scores in groups.items()}
-    for score in scores:                            # instances' sections are not JSON-heavy
-        score['job'].pop('instances', None)
     study = {'tuned': tuned, 'retrained': retrained, 'seeds': list(seeds), 'duration_s': duration_s,
              'flights': scores, 'summary': summaries, 'failures': sweep['failures'],
              'throughput': {'wall_s': sweep['wall_s'], 'sim_s': sweep['sim_s']}}
