@@ -17,6 +17,7 @@ from quad_bringup.evaluate.study import flight_config
 from quad_bringup.evaluate.summary import STATES
 from quad_observers.noise_floor import luenberger_floor, observer_floors
 
+
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp('ablation') / 'out'
