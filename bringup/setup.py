@@ -20,6 +20,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
     ],
     install_requires=['setuptools'],
+    extras_require={'pandas': ['pandas']},     # the Python API's to_pandas() (docs/api.md)
     zip_safe=False,
     maintainer='quadsitl developers',
     maintainer_email='quadsitl@example.org',

@@ -6,6 +6,9 @@
 """
 from __future__ import annotations
 
+import datetime as _dt
+from pathlib import Path
+
 from quad_msgs_py.graph import active_observers
 
 from .config import config_hash
@@ -34,3 +37,9 @@ def quad_run_record(metadata: dict) -> dict:
     in-process engine write and what scoring in memory reads as if from a bag."""
     import json
     return {'config': json.dumps(metadata, sort_keys=True)}
+
+
+def default_run_folder() -> Path:
+    """runs/<timestamp>, the run folder of `quad fly` and `quad replay` without --out (and
+    of quad_bringup.api.fly without out)."""
+    return Path('runs') / _dt.datetime.now().strftime('%Y%m%d-%H%M%S-%f')

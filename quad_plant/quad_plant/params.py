@@ -8,6 +8,8 @@ from importlib import resources
 
 import numpy as np
 
+#: The parameter cases of Table 2, in order: the keys of `vehicle.cases` in
+#: config/defaults.yaml (`default_config`); the studies fly each of them.
 CASES = ('A', 'B', 'C')
 
 

@@ -20,7 +20,8 @@ from graphutil import flies_the_graph
 from test_score_graph import session_flight
 
 from quad_bringup.record.bag import MAGIC, BagWriter, open_bag, qos_yaml
-from quad_bringup.evaluate.score import FlightData, ScoreError, score_bag, score_flight
+from quad_bringup.evaluate.flightdata import FlightData, ScoreError
+from quad_bringup.evaluate.score import score_bag, score_flight
 from quad_bringup.evaluate.summary import score_bags, summarise
 
 pytestmark = pytest.mark.graph

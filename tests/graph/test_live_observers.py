@@ -95,7 +95,7 @@ def test_start_a_user_class_and_stop_a_builtin_mid_flight(tmp_path):
 
     # The recorder had the topic before the first estimate: every step from k0 is in the bag,
     # and the estimates are the class re-run offline from the bag (reset from y_k0, u_k0-1).
-    from quad_bringup.evaluate.score import FlightData
+    from quad_bringup.evaluate.flightdata import FlightData
     from quad_observers.registry import observer_config
     data = FlightData(out / 'flight')
     stamp = lambda k: C.stamp_ns(k, RATE)  # noqa: E731
@@ -166,7 +166,7 @@ def test_observers_slow_to_start_join_without_a_lockstep_timeout(tmp_path):
     assert score['outcome'] == 'completed' and score['steps'] == n
     assert score['plant']['timeouts'] == 0, score['events']
     assert sorted(e['kind'] for e in score['events']) == ['join', 'join'], score['events']
-    from quad_bringup.evaluate.score import FlightData
+    from quad_bringup.evaluate.flightdata import FlightData
     data = FlightData(out / 'flight')
     for name, k_join in k0.items():
         assert 0 < k_join < n, k0

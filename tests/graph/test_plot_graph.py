@@ -19,7 +19,7 @@ from graphutil import flies_the_graph, fly, read_bag_rosbags
 
 from quad_bringup.evaluate import plot as P
 from quad_bringup.record.bag import BagWriter, open_bag, qos_yaml
-from quad_bringup.evaluate.score import FlightData
+from quad_bringup.evaluate.flightdata import FlightData
 from quad_msgs_py import topics as T
 
 pytestmark = pytest.mark.graph

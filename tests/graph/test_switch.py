@@ -216,7 +216,7 @@ def test_switch_between_every_pair_of_observers(tmp_path, mode, observers, order
 
     # Every command, the switch steps included, is the core re-run offline from the bag's
     # estimates with the new feedback from its step on and integrators never reset.
-    from quad_bringup.evaluate.score import FlightData
+    from quad_bringup.evaluate.flightdata import FlightData
     cfg = json.loads((out / 'config.json').read_text())
     data = FlightData(out / 'flight')
     schedule = {step: new for _, new, step in switches}

@@ -17,7 +17,8 @@ from quad_msgs_py.diagnostics import parse_event
 from quad_bringup.config import resolve
 from quad_bringup.engine.inprocess import fly
 from quad_bringup.evaluate.rerun import compare_commands, rerun, schedule_of
-from quad_bringup.evaluate.score import FlightData, score_bag
+from quad_bringup.evaluate.flightdata import FlightData
+from quad_bringup.evaluate.score import score_bag
 from quad_bringup.record.bag import open_bag
 
 RATE = 200.0

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import copy
 import json
-from argparse import Namespace
 
 import numpy as np
 import pytest
 
 from quad_bringup.config import ConfigError, resolve
 from quad_bringup.engine.inprocess import fly
-from quad_bringup.evaluate.score import FlightData, score_bag, score_flight, score_received
+from quad_bringup.evaluate.flightdata import FlightData
+from quad_bringup.evaluate.score import score_bag, score_flight, score_received
 from quad_bringup.evaluate.sweep import fly_run, make_jobs
 
 FLIGHTS = {
@@ -96,10 +96,9 @@ def test_sweep_without_bag_writes_the_same_run_folder_but_the_bag(tmp_path):
 
 
 def test_no_bag_needs_the_inprocess_engine(tmp_path):
-    args = Namespace(cases='A', seeds='1', feedback='smo', engine='graph', config=None,
-                     duration=1.0, out=str(tmp_path), shared_out=False, no_bag=True)
     with pytest.raises(ConfigError, match='--no-bag needs --engine inprocess'):
-        make_jobs(args, [])
+        make_jobs(cases='A', seeds='1', feedback='smo', engine='graph', duration=1.0,
+                  out=str(tmp_path), no_bag=True)
     with pytest.raises(ConfigError, match='--no-bag needs --engine inprocess'):
         fly_run(resolve(None, [], duration_s=1.0), tmp_path / 'run', 'graph', bag=False)
     assert not (tmp_path / 'run').exists()

@@ -60,7 +60,8 @@ def internal_edges() -> dict[str, set[str]]:
 def test_the_module_list_is_read():
     assert 'quad_bringup.engine.inprocess' in MODULES
     assert 'quad_plant.barrier' in MODULES
-    assert 'quad_bringup.launch.launcher' in imports_of('quad_bringup.cli.fly')
+    assert 'quad_bringup.launch.launcher' in imports_of('quad_bringup.api')
+    assert 'quad_bringup.api' in imports_of('quad_bringup.cli.fly')   # built on the API
 
 
 def test_no_import_circles_in_quad_bringup():

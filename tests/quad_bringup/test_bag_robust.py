@@ -9,7 +9,8 @@ import pytest
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
-from quad_bringup.evaluate.score import ScoreError, score_bag
+from quad_bringup.evaluate.flightdata import ScoreError
+from quad_bringup.evaluate.score import score_bag
 
 
 # ------------------------------------------------------------------ (c) other tools' bags

@@ -16,7 +16,7 @@ from quad_bringup.cli import main
 from quad_bringup.config import resolve
 from quad_bringup.evaluate import learning as L
 from quad_bringup.evaluate.plot import figure_spec
-from quad_bringup.evaluate.score import FlightData
+from quad_bringup.evaluate.flightdata import FlightData
 from quad_bringup.evaluate.sweep import fly_run
 from quad_plant.dynamics import MEASURED_INDICES, RATE_INDICES
 

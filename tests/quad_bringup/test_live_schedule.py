@@ -16,8 +16,8 @@ from quad_msgs_py.parameters import param_detail
 from quad_bringup.config import resolve
 from quad_bringup.engine.inprocess import ScheduleError, check_schedule, fly
 from quad_bringup.evaluate.rerun import schedule_of
+from quad_bringup.evaluate.flightdata import FlightData
 from quad_bringup.evaluate.score import (
-    FlightData,
     format_table,
     live_changes,
     score_bag,

@@ -8,7 +8,6 @@ types. Hang watchdogs only; no speed is asserted.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import socket
 import threading
@@ -27,7 +26,9 @@ from foxglove_client import (
     layout_topics,
 )
 
+from quad_bringup import api
 from quad_bringup.cli import build_parser
+from quad_bringup.errors import QuadError
 from quad_bringup.cli import fly as fly_cli
 from quad_bringup.record import live_view as LV
 from quad_bringup.record.bag import BagWriter, qos_yaml
@@ -316,16 +317,18 @@ def test_without_clients_after_close_and_on_bad_input_forward_never_raises():
         time.sleep(0.01)
 
 
-def test_a_port_in_use_is_refused_by_the_view_and_by_quad_fly():
+def test_a_port_in_use_is_refused_by_the_view_and_by_quad_fly(tmp_path):
     with socket.socket() as busy:
         busy.bind(('127.0.0.1', 0))
         busy.listen()
         port = busy.getsockname()[1]
         with pytest.raises(RuntimeError, match='in use'):
             LiveView('127.0.0.1', port)
-        args = argparse.Namespace(foxglove=port, foxglove_host='127.0.0.1')
         with pytest.raises(OSError):
-            fly_cli.live_view_address(args)
+            LV.listen_address('127.0.0.1', port)
+        with pytest.raises(QuadError, match='--foxglove: cannot listen on'):
+            api.fly(foxglove=port, duration=1, out=tmp_path / 'run')
+        assert not (tmp_path / 'run').exists()
 
 
 def test_quad_fly_options():
@@ -341,9 +344,7 @@ def test_quad_fly_options():
             parse(['fly', '--foxglove', bad])
     assert (fly_cli.DEFAULT_HOST, fly_cli.DEFAULT_PORT) == (LV.DEFAULT_HOST, LV.DEFAULT_PORT)
     port = free_port()
-    assert fly_cli.live_view_address(parse(['fly', '--foxglove', str(port)])) == \
-        f'127.0.0.1:{port}'
-    assert fly_cli.live_view_address(parse(['fly'])) is None
+    assert LV.listen_address('127.0.0.1', port) == f'127.0.0.1:{port}'
 
 
 def test_parse_address():

@@ -13,7 +13,7 @@ import pytest
 from evalutil import png_size
 
 from quad_bringup.evaluate import plot as P
-from quad_bringup.evaluate.score import FlightData, ScoreError
+from quad_bringup.evaluate.flightdata import FlightData, ScoreError
 
 
 def _synthetic(n=50, truth=True):

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from evalutil import assert_close
 
-from quad_bringup.evaluate.score import ScoreError, score_bag
+from quad_bringup.evaluate.flightdata import ScoreError
+from quad_bringup.evaluate.score import score_bag
 from quad_bringup.evaluate.summary import (
     CONTROL_NAMES,
     STATES,

@@ -15,9 +15,10 @@ import pytest
 
 from quad_bringup.config import resolve
 from quad_bringup.engine.inprocess import fly
+from quad_bringup.evaluate import flightdata as F
 from quad_bringup.evaluate import plot as P
-from quad_bringup.evaluate import score as S
-from quad_bringup.evaluate.score import FlightData, score_bag, score_flight, write_run_scores
+from quad_bringup.evaluate.flightdata import FlightData
+from quad_bringup.evaluate.score import score_bag, score_flight, write_run_scores
 from quad_bringup.record.bag import BagWriter, open_bag, qos_yaml
 from quad_bringup.record.bag import reader as R
 from quad_msgs_py import topics as T
@@ -185,17 +186,17 @@ def test_decimate_rule():
 
 def test_plots_after_the_score_reuse_its_data(bag, tmp_path):
     write_run_scores(tmp_path, bag)
-    kept = S._LAST.get('data')
+    kept = F._LAST.get('data')
     assert kept is not None
     assert FlightData.load(bag) is kept           # the plots do not read the bag again
     assert FlightData.load(bag) is not kept       # handed out once
     write_run_scores(tmp_path, bag)
-    kept = S._LAST.get('data')
+    kept = F._LAST.get('data')
     meta = bag / 'metadata.yaml'                  # the bag changed since: read again
     st = meta.stat()
     os.utime(meta, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))
     assert FlightData.load(bag) is not kept
-    assert S._LAST == {}
+    assert F._LAST == {}
     paths = P.plot_bag(bag, tmp_path / 'plots')
     assert [p.name for p in paths] == [f'{n}.png' for n in P.FIGURE_NAMES]
 

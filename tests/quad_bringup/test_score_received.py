@@ -10,7 +10,8 @@ from std_msgs.msg import String
 from quad_msgs_py import convert as C
 from quad_msgs_py import topics as T
 from quad_bringup.config import resolve
-from quad_bringup.evaluate.score import FlightData, ScoreError, score_received
+from quad_bringup.evaluate.flightdata import FlightData, ScoreError
+from quad_bringup.evaluate.score import score_received
 
 RATE = 200
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from quad_msgs_py import convert as C
-from quad_bringup.evaluate.score import (NEVER, RATE_NAMES, Series, convergence_row,
-                                         mse_rates_row, mse_row, noise_threshold,
-                                         score_received, FlightData)
+from quad_bringup.evaluate.flightdata import FlightData, Series
+from quad_bringup.evaluate.score import (NEVER, RATE_NAMES, convergence_row, mse_rates_row,
+                                         mse_row, noise_threshold, score_received)
 from quad_bringup.evaluate.summary import format_summary_table, summarise
 from quad_plant.dynamics import MEASURED_INDICES, RATE_INDICES
 

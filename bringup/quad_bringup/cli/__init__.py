@@ -6,6 +6,7 @@ import importlib
 import sys
 
 from ..config import ConfigError
+from ..errors import QuadError
 
 # The verbs, in the order `quad --help` lists them: each is the module cli/<verb>.py, with
 # add_parser(sub) (its subcommand, set_defaults(func=run)) and run(args) -> exit code.
@@ -29,7 +30,7 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f'quad: configuration error: {exc}', file=sys.stderr)
         return 2
-    except FileExistsError as exc:
+    except (QuadError, FileExistsError) as exc:     # (the API's errors: docs/api.md "Errors")
         print(f'quad: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,14 +1,14 @@
 """What several verbs of `quad` share: the configuration options and the configuration they
-resolve to, the default run folder, the exit codes of a flight's outcome, and the live run a
-runtime change is sent to (docs/protocol.md "Command line")."""
+resolve to (through quad_bringup.config.options, as the Python API's), the exit codes of a
+flight's outcome, and the live run a runtime change is sent to (docs/protocol.md "Command
+line")."""
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import sys
 from pathlib import Path
 
-from ..config import ConfigError, resolve
+from ..config import ConfigError
 
 EXIT_OUTCOME = {'completed': 0, 'diverged': 3, 'aborted': 4}
 
@@ -39,34 +39,29 @@ def add_flight_options(parser) -> None:
     parser.add_argument('--no-noise', action='store_true')
 
 
+#: The configuration options (quad_bringup.config.options.CONFIG_OPTIONS), by the argparse
+#: dest of the command-line option that gives each (the API's keywords are their names).
+_CONFIG_DESTS = ('case', 'seed', 'duration', 'rate', 'observers', 'feedback', 'config', 'set',
+                 'realtime', 'layout', 'no_wind', 'no_noise')
+
+
+def options_from_args(args) -> dict:
+    """The configuration options (quad_bringup.api.configure's keywords) of the verb's
+    parsed options: those it has and that are given."""
+    options = {}
+    for dest in _CONFIG_DESTS:
+        value = getattr(args, dest, None)
+        if value is None or value is False or (isinstance(value, (str, list)) and not value):
+            continue                            # not given (0 is a seed)
+        options[dest] = value
+    return options
+
+
 def config_from_args(args, pin_weights: bool = True) -> dict:
-    """The resolved configuration of the verb's options (those it has; others are absent)."""
-    sets = list(args.set or [])
-    if getattr(args, 'no_wind', False):
-        sets.append('plant.wind.enabled=false')
-    if getattr(args, 'no_noise', False):
-        sets.append('plant.noise.enabled=false')
-    if getattr(args, 'feedback', None):
-        sets.append(f'controller.feedback={args.feedback}')
-        if args.feedback == 'truth':
-            sets.append('run.truth_oracle=true')
-    overrides = dict(case=getattr(args, 'case', None), seed=getattr(args, 'seed', None),
-                     duration_s=getattr(args, 'duration', None), rate_hz=getattr(args, 'rate', None))
-    if getattr(args, 'observers', None):
-        names = [n.strip() for n in args.observers.split(',') if n.strip()]
-        overrides['observers'] = [n for n in names if n != 'truth']
-        if 'truth' in names:
-            sets.append('run.truth_oracle=true')
-    if getattr(args, 'realtime', False):
-        overrides['mode'] = 'realtime'
-    if getattr(args, 'layout', None):
-        overrides['layout'] = args.layout
-    return resolve(args.config, sets, pin_weights=pin_weights, **overrides)
-
-
-def default_run_folder() -> Path:
-    """runs/<timestamp>, the run folder of `quad fly` and `quad replay` without --out."""
-    return Path('runs') / _dt.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
+    """The resolved configuration of the verb's options (quad_bringup.api.configure; with
+    pin_weights=False for `quad train`)."""
+    from ..config.options import configure_with
+    return configure_with(options_from_args(args), pin_weights=pin_weights)
 
 
 def live_run(run_dir) -> Path:

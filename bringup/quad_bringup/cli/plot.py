@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
 def plot_flight(bag, out_dir) -> list:
     """The flight's figures; a plotting problem is reported, never fatal to a flight."""
     from ..evaluate.plot import plot_bag
-    from ..evaluate.score import ScoreError
+    from ..evaluate.flightdata import ScoreError
     try:
         paths = plot_bag(bag, out_dir)
     except ScoreError as exc:
@@ -35,7 +35,7 @@ def plot_flight(bag, out_dir) -> list:
 def plot_learning(bag, name, out_dir) -> list:
     """The learning figure and metrics of observer `name`; a problem is reported (exit 2)."""
     from ..evaluate.learning import bag_of, plot_learning as write
-    from ..evaluate.score import ScoreError
+    from ..evaluate.flightdata import ScoreError
     try:
         paths = write(bag_of(bag), name, out_dir)
     except (ScoreError, ValueError) as exc:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..config import ConfigError, resolve
-from .common import EXIT_OUTCOME, default_run_folder
+from .common import EXIT_OUTCOME
 from .plot import plot_flight
 
 
@@ -29,7 +29,7 @@ def replay_config(bag, observers: str | None, sets=()) -> dict:
     observers that flew, the truth oracle left out)."""
     from ..record.bag import BagError, open_bag
     from ..record.player_node import load_source
-    from ..evaluate.score import ScoreError
+    from ..evaluate.flightdata import ScoreError
     bag = Path(bag).resolve()
     try:
         meta = open_bag(bag).metadata('quad_run')
@@ -65,7 +65,7 @@ def warn_live_changes(bag) -> None:
     live changes: say so when the bag has some (`quad_bringup.evaluate.rerun` re-flies a
     bag with its schedule, in process)."""
     from ..evaluate.rerun import schedule_of
-    from ..evaluate.score import ScoreError
+    from ..evaluate.flightdata import ScoreError
     try:
         schedule = schedule_of(Path(bag))
     except (ScoreError, OSError):
@@ -79,12 +79,14 @@ def warn_live_changes(bag) -> None:
 
 def run(args) -> int:
     from ..launch.launcher import launch
-    from ..evaluate.score import ScoreError, format_table
+    from ..evaluate.flightdata import ScoreError
+    from ..evaluate.score import format_table
     try:
         cfg = replay_config(args.bag, args.observers, args.set or [])
     except ScoreError as exc:
         print(f'quad replay: {exc}', file=sys.stderr)
         return 1
+    from ..runinfo import default_run_folder
     out = Path(args.out) if args.out else default_run_folder()
     warn_live_changes(args.bag)
     print(f"quad replay: {args.bag} into {cfg['run']['observers']} -> {out}", file=sys.stderr)

@@ -1,10 +1,9 @@
 """`quad sweep`: many flights (cases x seeds x feedback) on Dask, one summary
-(docs/protocol.md "Command line")."""
+(docs/protocol.md "Command line"). Built on quad_bringup.api.sweep (docs/api.md)."""
 from __future__ import annotations
 
 import os
 import sys
-from pathlib import Path
 
 from .common import add_config_options
 
@@ -32,21 +31,16 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..evaluate.sweep import make_jobs, run_sweep, write_summary
-    base_sets = list(args.set or [])
-    if args.observers:
-        base_sets.append(f'run.observers=[{args.observers}]')
-    jobs = make_jobs(args, base_sets)
-    out = Path(args.out)
-    print(f'quad sweep: {len(jobs)} flights ({args.engine} engine) on '
-          f'{args.scheduler or f"a local cluster of {args.workers} workers (127.0.0.1)"} '
-          f'-> {out}', file=sys.stderr)
-    sweep = run_sweep(jobs, out, args.scheduler, args.workers, show_progress=not args.quiet)
-    summary = write_summary(out, sweep)
-    print((out / 'table.md').read_text())
-    rate = summary['throughput']['sim_s_per_wall_s']
-    print(f'{len(sweep["results"])} flights, {len(sweep["failures"])} failed; '
+    from .. import api
+    options = {key: getattr(args, key) for key in (
+        'cases', 'seeds', 'feedback', 'engine', 'no_bag', 'out', 'shared_out', 'scheduler',
+        'workers', 'quiet', 'config', 'set', 'observers', 'duration')
+        if getattr(args, key) not in (None, False)}
+    sweep = api.sweep(**options)
+    print((sweep.out / 'table.md').read_text())
+    rate = sweep.summary()['throughput']['sim_s_per_wall_s']
+    print(f'{len(sweep)} flights, {len(sweep.failures)} failed; '
           f'{rate:.2f} simulated s per wall s', file=sys.stderr)
-    for failure in sweep['failures']:
+    for failure in sweep.failures:
         print(f"  failed: {failure['name']}: {failure['error']}", file=sys.stderr)
-    return 1 if sweep['failures'] else 0
+    return 1 if sweep.failures else 0

@@ -23,10 +23,12 @@ import yaml
 
 from quad_msgs_py.graph import active_observers, is_replay
 
+from ..errors import QuadError
+
 CONFIG_PACKAGE = 'quad_bringup.config'
 
 
-class ConfigError(ValueError):
+class ConfigError(QuadError, ValueError):
     """A malformed or invalid configuration, with a message naming the key."""
 
 
@@ -193,8 +195,19 @@ def _suggest(key, mapping) -> str:
     return f' (did you mean {close[0]!r}?)' if close else f'; known keys: {sorted(map(str, mapping))}'
 
 
-def parse_set(assignment: str) -> tuple[list[str], object]:
-    if '=' not in assignment:
+def parse_set(assignment) -> tuple[list[str], object]:
+    """--set KEY=VALUE (VALUE parsed as YAML) -> (key parts, value); or a pair (KEY, value):
+    the value as it is (the Python API's ``set={KEY: value}``, docs/api.md)."""
+    if isinstance(assignment, tuple) and len(assignment) == 2:
+        key, value = assignment
+        if not isinstance(key, str):
+            raise ConfigError(f'set: keys are dotted names SECTION.KEY, got {key!r}')
+        parts = [p for p in key.strip().split('.') if p]
+        if len(parts) < 2:
+            raise ConfigError(f'set key {key!r} must be SECTION.KEY[.SUBKEY...], e.g. '
+                              f'plant.actuator.delay_s')
+        return parts, value
+    if not isinstance(assignment, str) or '=' not in assignment:
         raise ConfigError(f'--set expects KEY=VALUE, got {assignment!r}')
     key, _, text = assignment.partition('=')
     parts = [p for p in key.strip().split('.') if p]
@@ -217,9 +230,13 @@ def _nest(parts, value) -> dict:
     return out
 
 
-def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
+def resolve(config: str | dict | None = None, sets=(), pin_weights: bool = True,
             base: dict | None = None, **run_overrides) -> dict:
     """The full configuration: default, then the named/file overlay, then --set, then options.
+
+    config: a named configuration, a YAML file, or a mapping {section: params} overlaid as
+    a file's sections are (a resolved configuration is one: resolving it again gives it
+    back). sets: 'KEY=VALUE' texts (`parse_set`) or (KEY, value) pairs.
 
     run_overrides are `run` keys from command-line options (case, seed, duration_s, ...);
     None values are ignored. pin_weights: record the neural observers' weights-file hashes
@@ -233,8 +250,13 @@ def resolve(config: str | None = None, sets=(), pin_weights: bool = True,
             _overlay(resolved[section], params, section, strict=True)
         else:
             resolved[section] = copy.deepcopy(params)
-    if config and config != 'default':
-        path = _locate(config)
+    if isinstance(config, dict):        # sections {section: params}, as a file holds them
+        _overlay_file(resolved, config)
+    elif config and config != 'default':
+        if not isinstance(config, (str, Path)):
+            raise ConfigError(f'config: a named configuration, a .yaml file or a mapping '
+                              f'{{section: params}}, got {config!r}')
+        path = _locate(str(config))
         _overlay_file(resolved, weights_beside(load_parameter_file(path), path.parent))
     for assignment in sets:
         parts, value = parse_set(assignment)

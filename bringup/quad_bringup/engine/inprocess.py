@@ -54,6 +54,8 @@ from quad_plant.plant import Plant, steps_for
 from quad_smc.controller import SlidingModeController, controller_model
 from quad_smc.selector import Compute, FeedbackSelector
 
+from ..errors import QuadError
+
 
 @dataclass
 class FlightRecord:
@@ -196,7 +198,7 @@ class _Clock:
         self.now += seconds
 
 
-class ScheduleError(ValueError):
+class ScheduleError(QuadError, ValueError):
     """A schedule of live changes the graph would refuse; the message says which entry and
     why. Raised before the flight starts."""
 
@@ -331,7 +333,7 @@ def fly(cfg: dict, bag_dir=None, on_message=None, schedule=None, on_values=None)
     no CDR at all, every value converted as its receiver would decode it
     (quad_msgs_py.round_trip), the scored topics' rows given to on_values as decoded and
     the feedback and diagnostics messages to on_message as message objects (in the order
-    sent; what `evaluate.score.FlightData.add_values` and `add_message` take).
+    sent; what `evaluate.flightdata.FlightData.add_values` and `add_message` take).
     schedule: live changes [(k, node, changes)] (module docstring;
     `check_schedule`, ScheduleError before flying): each taken before `node` (an observer's
     name or 'controller') computes step k, a `param` event stamped t_k in the record and on

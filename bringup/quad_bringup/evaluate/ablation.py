@@ -29,13 +29,14 @@ import math
 import time
 from pathlib import Path
 
+from quad_plant.params import CASES
+
 from ..config import ConfigError, resolve
 from .paired import compare_scores
 from .summary import STATES, summarise
 from .sweep import parse_seeds, report_failures
 
 ABLATION_SEEDS = '101-120'
-CASES = ('A', 'B', 'C')
 GROUP = 'ablation (EKF feedback)'
 FEEDBACK = 'ekf'
 BASE_OBSERVERS = ('mlnn', 'shlnn', 'ekf', 'smo')

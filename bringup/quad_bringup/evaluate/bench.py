@@ -209,7 +209,7 @@ def _fallback_steps(out: Path, victim: str) -> int | None:
     None without both."""
     import re
 
-    from .score import FlightData, ScoreError
+    from .flightdata import FlightData, ScoreError
     try:
         score = json.loads((out / 'score.json').read_text())
         data = FlightData(out / 'flight')

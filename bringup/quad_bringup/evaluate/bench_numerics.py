@@ -120,7 +120,8 @@ def inprocess_rtf(cfg: dict, path: str) -> float:
     written), 'cdr' (CDR, scored in memory from the bytes: the path before issue 23's
     lean one) or 'lean' (no CDR, scored in memory); scoring included."""
     from ..engine.inprocess import fly
-    from .score import FlightData, score_bag, score_received
+    from .flightdata import FlightData
+    from .score import score_bag, score_received
     cfg = copy.deepcopy(cfg)
     t0 = time.perf_counter()
     if path == 'bag':

@@ -35,13 +35,14 @@ import math
 import time
 from pathlib import Path
 
+from quad_plant.params import CASES
+
 from ..config import ConfigError
 from .paired import compare_scores
 from .summary import STATES, summarise
 from .tuned_study import (OPEN_LOOP, ORDER_PAIRS, load_tuned, observers_of, retrain_where_moved,
                           setting, tuned_instances)
 
-CASES = 'ABC'
 #: The sweep the issue asks for (1/s): the notes' k_w = 1, our default 0.3, weaker gusts, none.
 DEFAULT_GAINS = (1.0, 0.3, 0.1, 0.03, 0.0)
 #: The paper's claimed ordering of the three observers its Table 4 has.

@@ -61,7 +61,8 @@ from quad_plant.mixing import gyro_speed, mix
 from quad_plant.params import initial_rotor_speeds, vehicle_params
 
 from ..record.bag import open_bag
-from .score import FlightData, ScoreError, score_flight
+from .flightdata import FlightData, ScoreError
+from .score import score_flight
 
 __all__ = ['CHANNELS', 'WINDOW_S', 'FINAL_S', 'LEARNED_FRACTION', 'LearningError',
            'learning_trace', 'learning_metrics', 'bag_of', 'build_figure', 'plot_learning',

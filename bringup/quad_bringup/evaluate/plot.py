@@ -1,6 +1,6 @@
 """`quad plot BAG`: the paper's Figures 4-7 for one recorded flight, as PNG.
 
-Everything comes from the bag, decoded by the scorer's loader (`score.FlightData`), so the
+Everything comes from the bag, decoded by the scorer's loader (`flightdata.FlightData`), so the
 figures show exactly what `quad score` scores:
 
 - ``states.png`` (Fig. 4-6 for the bag's case): the six measured states x, y, z, phi,
@@ -35,8 +35,8 @@ from quad_msgs_py import topics as T
 from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import MEASURED_INDICES, MEASURED_NAMES
 
-from .score import (ANGLE_NAMES, CONTROL_NAMES, FlightData, ScoreError, Series, mse_row,
-                    score_flight)
+from .flightdata import FlightData, ScoreError, Series
+from .score import ANGLE_NAMES, CONTROL_NAMES, mse_row, score_flight
 
 __all__ = ['FIGURE_NAMES', 'DEFAULT_MAX_POINTS', 'ScoreError', 'plot_bag', 'plot_flight',
            'build_figures', 'figure_spec', 'figure_specs', 'default_out_dir', 'stride',
@@ -333,7 +333,7 @@ def plot_bag(bag_path, out_dir=None, max_points: int = DEFAULT_MAX_POINTS) -> li
     """The figures of one bag as PNG files (see the module docstring); returns their paths.
 
     bag_path: a rosbag2 directory (or its .mcap). out_dir: default `default_out_dir(bag)`
-    (RUN/plots for RUN/flight). Raises score.ScoreError if bag_path is not a readable bag.
+    (RUN/plots for RUN/flight). Raises flightdata.ScoreError if bag_path is not a readable bag.
     """
     data = FlightData.load(bag_path)     # the data write_run_scores just read, if it did
     return plot_flight(data, default_out_dir(bag_path) if out_dir is None else out_dir,

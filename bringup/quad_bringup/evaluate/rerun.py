@@ -22,7 +22,8 @@ from quad_msgs_py import convert as C
 from quad_msgs_py.graph import is_replay
 
 from ..engine.inprocess import FlightRecord, fly
-from .score import CONTROL_NAMES, FlightData, ScoreError, Series, live_changes, resolve_bag_path
+from .flightdata import FlightData, ScoreError, Series, resolve_bag_path
+from .score import CONTROL_NAMES, live_changes
 
 
 def _data(bag_or_flight_data) -> FlightData:

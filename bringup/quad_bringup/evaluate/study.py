@@ -27,6 +27,8 @@ import json
 import re
 from pathlib import Path
 
+from quad_plant.params import CASES
+
 from ..config import check_observers, resolve, validate
 from .summary import STATES, summarise
 from .sweep import run_sweep
@@ -105,7 +107,7 @@ def jobs(seeds, duration_s) -> list[dict]:
         out.append(dict(group=group, case=case, seed=seed, duration_s=duration_s,
                         sets=everyone + sets, **extra))
 
-    for case in 'ABC':
+    for case in CASES:
         for seed in seeds:
             job(TABLE, case, seed, ['controller.feedback=ekf'], white_ekf=True)
             job('MLNN feedback (default)', case, seed, ['controller.feedback=mlnn'])

@@ -28,6 +28,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from quad_plant.params import CASES
+
 SUMMARY_SCHEMA_VERSION = 1
 STATES = ('x', 'y', 'z', 'phi', 'theta', 'psi')
 RATE_STATES = ('x_dot', 'y_dot', 'z_dot', 'phi_dot', 'theta_dot', 'psi_dot')
@@ -38,7 +40,6 @@ CONTROL_NAMES = ('U1', 'U2', 'U3', 'U4')
 OUTCOMES = ('completed', 'diverged', 'aborted')
 MEASUREMENT = 'measurement'
 UNKNOWN = '?'
-_CASE_ORDER = ('A', 'B', 'C')
 
 
 def stats(values) -> dict:
@@ -66,7 +67,7 @@ def _case_key(case) -> str:
 
 
 def _sorted_cases(cases) -> list[str]:
-    return sorted(set(cases), key=lambda c: (c == UNKNOWN, c not in _CASE_ORDER, c))
+    return sorted(set(cases), key=lambda c: (c == UNKNOWN, c not in CASES, c))
 
 
 def _seed(score):
@@ -373,7 +374,8 @@ def score_bags(paths, window=None) -> tuple[list[dict], list[dict]]:
     False for a bag that could not be scored at all (the reason says why), True for each
     warning of a bag that was scored (its ``score['problems']``, e.g. a truncated bag).
     """
-    from .score import ScoreError, score_bag
+    from .flightdata import ScoreError
+    from .score import score_bag
     scores, problems = [], []
     for path in paths:
         bag = str(path)

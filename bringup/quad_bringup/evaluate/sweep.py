@@ -10,7 +10,7 @@ files, which the client writes to `OUT/<case>-<seed>-<feedback>/`; with `--share
 workers write there directly (OUT must then be a path every worker sees).
 
 `--no-bag` (in-process engine only; the study's default): each flight is scored from its
-messages as the engine sends them (`score.FlightData.receiving`), the score its bag would
+messages as the engine sends them (`flightdata.FlightData.receiving`), the score its bag would
 get, and no bag is written or shipped (a 100 s all-observer bag is about 116 MB); the run
 folder keeps score.json, table.md and the configuration.
 """
@@ -27,30 +27,57 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from ..config import ConfigError, resolve, to_parameter_file
+from ..config import ConfigError, to_parameter_file
+from ..errors import RunFolderExists
 
 
 ENGINES = ('graph', 'inprocess')
 
 
-def _check_engine(engine: str, bag: bool) -> None:
+def check_engine(engine: str, bag: bool, cfg: dict | None = None) -> None:
+    """ConfigError unless `engine` can fly `cfg` as asked: the graph records its bag (no
+    --no-bag); the in-process engine steps lockstep (not run.mode realtime) and injects no
+    faults (run.faults is the graph's: docs/protocol.md "Injected faults")."""
     if engine not in ENGINES:
         raise ConfigError(f'--engine must be graph or inprocess, got {engine!r}')
     if not bag and engine != 'inprocess':
         raise ConfigError('--no-bag needs --engine inprocess (the graph records its bag)')
+    if engine == 'inprocess' and cfg is not None:
+        if cfg['run']['mode'] != 'lockstep':
+            raise ConfigError('--engine inprocess flies lockstep only: --realtime (run.mode '
+                              'realtime) needs the graph')
+        if cfg['run'].get('faults'):
+            raise ConfigError('--engine inprocess injects no faults: run.faults needs the '
+                              'graph (docs/protocol.md "Injected faults")')
 
 
 def run_folder_name(case: str, seed: int, feedback: str) -> str:
     return f'{case}-{seed}-{feedback}'
 
 
+def write_inprocess_run_files(cfg: dict, out_dir: Path) -> None:
+    """config.json, config.yaml and run_metadata.json of an in-process flight's run folder
+    (the files of `quad fly`'s run folder that describe the flight)."""
+    from ..runinfo import run_metadata
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'config.json').write_text(json.dumps(cfg, indent=1, sort_keys=True))
+    (out_dir / 'config.yaml').write_text(to_parameter_file(cfg))
+    (out_dir / 'run_metadata.json').write_text(
+        json.dumps(run_metadata(cfg), indent=1, sort_keys=True))
+
+
+def check_run_folder(out_dir: Path) -> None:
+    """RunFolderExists if out_dir already holds anything."""
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise RunFolderExists(f'{out_dir} exists already: choose a new --out')
+
+
 def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
     """One flight into a run folder (the layout of `quad fly`); returns its score.
     bag=False (in-process engine only): scored from the flight's messages, no bag."""
     out_dir = Path(out_dir)
-    if out_dir.exists() and any(out_dir.iterdir()):
-        raise FileExistsError(f'{out_dir} exists already: choose a new --out')
-    _check_engine(engine, bag)
+    check_run_folder(out_dir)
+    check_engine(engine, bag, cfg)
     if engine == 'graph':
         # Its own process: the launcher's signal handling and its children's parent-death
         # signal need a main thread (a Dask task runs in a worker thread).
@@ -65,13 +92,8 @@ def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
             raise RuntimeError(f'flight exited {proc.returncode}: {proc.stderr[-2000:]}')
     else:
         from ..engine.inprocess import fly
-        from ..runinfo import run_metadata
         from .score import write_run_scores, write_score_files
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / 'config.json').write_text(json.dumps(cfg, indent=1, sort_keys=True))
-        (out_dir / 'config.yaml').write_text(to_parameter_file(cfg))
-        (out_dir / 'run_metadata.json').write_text(
-            json.dumps(run_metadata(cfg), indent=1, sort_keys=True))
+        write_inprocess_run_files(cfg, out_dir)
         if bag:
             fly(copy.deepcopy(cfg), out_dir / 'flight')
             write_run_scores(out_dir, out_dir / 'flight')
@@ -80,15 +102,24 @@ def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
     return json.loads((out_dir / 'score.json').read_text())
 
 
-def score_in_memory(cfg: dict) -> dict:
-    """One in-process flight on the lean path (no CDR: quad_msgs_py.round_trip), scored
-    from its values as they are sent (the score its bag would get, bit for bit), nothing
-    written: `--no-bag` flights, `quad study`'s and `quad tune`'s."""
+def receive_in_memory(cfg: dict):
+    """One in-process flight on the lean path (no CDR: quad_msgs_py.round_trip), received as
+    it is sent: (its FlightData, to be finished; the engine's FlightRecord). Nothing is
+    written."""
     from ..engine.inprocess import fly
-    from .score import FlightData, score_received
+    from .flightdata import FlightData
     received = FlightData.receiving(cfg)
-    fly(copy.deepcopy(cfg), on_message=received.add_message, on_values=received.add_values)
-    return score_received(received)
+    record = fly(copy.deepcopy(cfg), on_message=received.add_message,
+                 on_values=received.add_values)
+    return received, record
+
+
+def score_in_memory(cfg: dict) -> dict:
+    """One in-process flight on the lean path, scored from its values as they are sent
+    (the score its bag would get, bit for bit), nothing written: `--no-bag` flights,
+    `quad study`'s and `quad tune`'s."""
+    from .score import score_received
+    return score_received(receive_in_memory(cfg)[0])
 
 
 def sweep_task(job: dict) -> dict:
@@ -137,24 +168,29 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def make_jobs(args, base_sets) -> list[dict]:
-    bag = not getattr(args, 'no_bag', False)
-    _check_engine(args.engine, bag)
+def make_jobs(*, cases, seeds, feedback, engine: str = 'graph', no_bag: bool = False,
+              out='sweep', shared_out: bool = False, **config_options) -> list[dict]:
+    """The flights of a sweep, one job each ({name, config, engine, bag, shared_dir}):
+    every case x seed x feedback observer, configured by quad_bringup.config.options.configure_with from
+    config_options (the options of `quad fly` but case, seed and feedback) and its own case,
+    seed and feedback. cases, feedback: comma-separated text or a list; seeds: `parse_seeds`
+    text or a list of ints."""
+    from ..config.options import configure_with, names_of
+    bag = not no_bag
+    check_engine(engine, bag)
     jobs = []
-    cases = [c.strip() for c in args.cases.split(',') if c.strip()]
-    feedbacks = [f.strip() for f in args.feedback.split(',') if f.strip()]
-    for case in cases:
-        for seed in parse_seeds(args.seeds):
-            for feedback in feedbacks:
-                sets = list(base_sets) + [f'controller.feedback={feedback}']
-                if feedback == 'truth':
-                    sets.append('run.truth_oracle=true')
-                cfg = resolve(args.config, sets, case=case, seed=seed,
-                              duration_s=args.duration)
-                jobs.append({'name': run_folder_name(case, seed, feedback), 'config': cfg,
-                             'engine': args.engine, 'bag': bag,
-                             'shared_dir': str(Path(args.out).resolve()) if args.shared_out
-                             else None})
+    seed_list = parse_seeds(seeds) if isinstance(seeds, str) else list(seeds)
+    if not seed_list:
+        raise ConfigError('--seeds: no seeds')
+    for case in names_of(cases, 'cases'):
+        for seed in seed_list:
+            for observer in names_of(feedback, 'feedback'):
+                cfg = configure_with({**config_options, 'case': case, 'seed': seed,
+                                      'feedback': observer})
+                check_engine(engine, bag, cfg)
+                jobs.append({'name': run_folder_name(case, seed, observer), 'config': cfg,
+                             'engine': engine, 'bag': bag,
+                             'shared_dir': str(Path(out).resolve()) if shared_out else None})
     return jobs
 
 

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import yaml
 
+from quad_plant.params import CASES
+
 from ..config import ConfigError, weights_beside
 from .paired import compare_scores, compare_values, with_holm
 from .summary import STATES, summarise
@@ -34,7 +36,6 @@ TUNED_SEEDS = '101-120'
 SUFFIX = '_tuned'
 OPEN_LOOP = 'open loop (EKF feedback)'
 BUILTIN = ('mlnn', 'shlnn', 'ekf', 'smo')
-CASES = ('A', 'B', 'C')
 #: The paper's claimed ordering, tested pair by pair at the tuned settings (and the EKF).
 ORDER_PAIRS = [('mlnn', 'shlnn'), ('shlnn', 'smo'), ('mlnn', 'smo'), ('ekf', 'smo'),
                ('ekf', 'mlnn'), ('ekf', 'shlnn')]
@@ -185,7 +186,7 @@ def observers_of(tuned: dict) -> list[str]:
     return list(BUILTIN) + [n for n in tuned if n not in BUILTIN]
 
 
-def jobs(tuned: dict, seeds, duration_s, cases='ABC') -> list[dict]:
+def jobs(tuned: dict, seeds, duration_s, cases=CASES) -> list[dict]:
     """The study's flights (module docstring), as evaluate.study.flight_config jobs."""
     names = observers_of(tuned)
     user = [f'run.observer_classes.{n}={tuned[n]["class"]}' for n in names if n not in BUILTIN]
@@ -217,7 +218,7 @@ def tracking_value(score: dict) -> float:
 def _tracking_rows(by_group: dict, pairs) -> list[dict]:
     rows = []
     for (group_a, label_a), (group_b, label_b) in pairs:
-        for case in 'ABC':
+        for case in CASES:
             a = {s['seed']: tracking_value(s) for s in by_group.get(group_a, [])
                  if s['case'] == case}
             b = {s['seed']: tracking_value(s) for s in by_group.get(group_b, [])
@@ -284,7 +285,7 @@ def comparison_table(result: dict, title: str) -> list[str]:
     lines = [f'### {title}', '',
              'Mean paired difference of ln MSE (a − b; negative: a better), 95 % CI, wins of a '
              'out of n, Holm-corrected Wilcoxon p (* at 5 %).', '']
-    for case in 'ABC':
+    for case in CASES:
         case_rows = {(r['a'], r['b'], r['state']): r for r in rows if r['case'] == case}
         if not case_rows:
             continue
@@ -358,7 +359,7 @@ def markdown(study: dict) -> str:
 
 
 def run_tuned_study(files, seeds, duration_s, out, workers: int, scheduler=None,
-                    show_progress: bool = True, cases='ABC') -> dict:
+                    show_progress: bool = True, cases=CASES) -> dict:
     """Flies the tuned study (`jobs`) on the sweep's engine (bagless), writes
     OUT/flights/<name>/, OUT/study.json and OUT/study.md; returns study.json's content."""
     from .study import fly_jobs

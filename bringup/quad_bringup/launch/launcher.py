@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..config import to_parameter_file
+from ..errors import RunFolderExists
 from quad_msgs_py.parameters import node_parameter_file
 from ..runinfo import run_metadata
 from .processes import NodeProcess, cpu_seconds, spawn, stop
@@ -185,7 +186,7 @@ def launch(cfg: dict, out_dir, show_progress: bool = True, score: bool = True,
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if (out_dir / 'flight').exists():
-        raise FileExistsError(f'{out_dir}/flight exists already: choose a new --out')
+        raise RunFolderExists(f'{out_dir}/flight exists already: choose a new --out')
     log_dir = out_dir / 'logs'
     log_dir.mkdir(exist_ok=True)
     config_path, params_path, metadata_path = write_run_files(cfg, out_dir)

@@ -21,10 +21,11 @@ from std_msgs.msg import String
 from quad_msgs_py import topics as T
 from quad_msgs_py.qos import LATEST_ONLY_QOS, qos_for
 
+from ..errors import QuadError
 from .domain import apply_to_this_process
 
 
-class RemoteError(RuntimeError):
+class RemoteError(QuadError, RuntimeError):
     """A running graph could not be asked, or refused (the message says why)."""
 
 

@@ -42,6 +42,20 @@ def parse_address(text: str) -> tuple[str, int]:
     return host, number
 
 
+def listen_address(host: str, port: int) -> str:
+    """'HOST:PORT' of a live view on host:port (an IPv6 host in brackets), after checking
+    that the port can be listened on now: OSError if not (taken, or the host is no
+    interface of this machine). A live view asked for and silently missing would be worse
+    than no flight. (Taken between this check and the recorder's start, the recorder flies
+    without it and says so in its log.)"""
+    import socket
+    family, _, _, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        probe.bind(address)
+    return f'[{host}]:{port}' if ':' in host else f'{host}:{port}'
+
+
 class LiveView:
     """A Foxglove WebSocket server the recorder forwards its messages to.
 
