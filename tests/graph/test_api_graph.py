@@ -26,6 +26,7 @@ in_process = quad.fly(case='C', seed=2, duration=3, observers='mlnn,smo', feedba
                       set={'smo.k1': [4, 4, 4, 4, 4, 4]}, engine='inprocess', no_bag=True)
 print(json.dumps({'graph': flight.score(), 'outcome': flight.outcome,
                   'launch_outcome': flight.launch.outcome, 'inprocess': in_process.score(),
+                  'wind_rows': len(flight.wind), 'steps': len(flight.t),
                   'loaded': quad.load(sys.argv[1]).score()}, sort_keys=True))
 '''
 
@@ -41,6 +42,7 @@ def test_fly_on_the_graph_is_quad_fly(tmp_path):
     assert got['graph'] == written == got['loaded']
     assert written == command
     assert got['outcome'] == got['launch_outcome'] == 'completed'
+    assert got['wind_rows'] == got['steps'] == 600            # the bag's plant series
     assert (tmp_path / 'api' / 'graph.json').is_file()
     for score in (got['inprocess'], written):
         score.pop('plant')

@@ -290,6 +290,7 @@ def test_load_refuses_what_is_no_flight_with_a_reason(tmp_path):
     cut = quad.load(tmp_path / 'run')
     assert 0 < len(cut.t) < 600 and cut.problems
     assert set(cut.problems) <= set(cut.score()['problems'])
+    assert 0 < len(cut.wind) <= len(cut.t)          # the bag's plant series too, as far
     scores = quad.score([tmp_path / 'run', tmp_path / 'junk.mcap'])
     assert len(scores) == 1 and [p['scored'] for p in scores.problems][-1] is False
 
@@ -325,3 +326,30 @@ def test_the_command_lines_options_are_the_apis_keywords():
     assert cfg['run']['seed'] == 0 and cfg['run']['truth_oracle'] is True
     assert quad.configure(config=cfg) == cfg                 # a resolved one is its own overlay
     assert options_from_args(parse(['fly'])) == {}
+
+
+def test_the_plants_recorded_series_come_from_the_bag(tmp_path):
+    """wind, rotor speeds and commands: what the engine recorded, bit for bit, on the
+    flight's steps; a flight without a bag says it has none."""
+    import copy
+
+    from quad_bringup.engine.inprocess import fly as engine_fly
+    cfg = quad.configure(case='B', seed=6, duration=2, observers='smo', feedback='smo')
+    record = engine_fly(copy.deepcopy(cfg), tmp_path / 'flight')
+    flight = quad.load(tmp_path / 'flight')
+    assert flight.wind.columns == ('wx', 'wy', 'wz') and flight.wind.values.shape == (400, 3)
+    assert np.array_equal(flight.wind.values, record.wind)
+    assert np.array_equal(flight.rotor_speeds.values, record.rotor_speeds)
+    assert np.array_equal(flight.rotor_cmd.values, record.rotor_cmd)
+    assert np.array_equal(flight.wind.stamps, flight.stamps)
+    assert np.all(flight.plant_series('rotor_thrusts').values > 0)
+    assert np.any(flight.wind.values != 0)
+    calm = quad.fly(case='B', seed=6, duration=1, observers='smo', feedback='smo',
+                    no_wind=True, engine='inprocess', out=tmp_path / 'calm', quiet=True)
+    assert np.all(calm.wind.values == 0) and len(calm.wind) == 200
+    in_memory = quad.fly(case='B', seed=6, duration=1, observers='smo', feedback='smo',
+                         engine='inprocess', no_bag=True)
+    with pytest.raises(quad.QuadError, match='no bag'):
+        in_memory.wind
+    with pytest.raises(quad.QuadError, match="no plant series 'gust'"):
+        flight.plant_series('gust')

@@ -19,7 +19,7 @@ from quad_plant.angles import wrap_angle_error
 from quad_plant.dynamics import ANGLE_INDICES, MEASURED_NAMES
 
 from ..errors import QuadError
-from .flightdata import FlightData, Series
+from .flightdata import FlightData, ScoreError, Series
 from .score import CONTROL_NAMES, score_flight
 
 #: The 12 states, in the state vector's order (eq. 1-3: x, x_dot, y, y_dot, ...): world
@@ -33,6 +33,18 @@ MEASUREMENT_COLUMNS = tuple(MEASURED_NAMES)
 CONTROL_COLUMNS = tuple(CONTROL_NAMES)
 
 _ANGLES = frozenset(STATE_COLUMNS[i] for i in ANGLE_INDICES)
+
+#: The plant's other recorded series, read from the bag when first asked for (the scorer
+#: does not read them): name -> (topic, field of quad_msgs_py.wire.decode_many, columns).
+#: wind: the gust velocity (m/s, world frame); rotor_speeds: the rotors' applied speeds
+#: (rad/s) and rotor_thrusts their thrusts (N); rotor_cmd: the controller's commanded
+#: speeds (rad/s).
+PLANT_SERIES = {
+    'wind': (T.WIND, None, ('wx', 'wy', 'wz')),
+    'rotor_speeds': (T.ROTOR_SPEEDS, None, ('w1', 'w2', 'w3', 'w4')),
+    'rotor_thrusts': (T.ROTOR_SPEEDS, 'effort', ('T1', 'T2', 'T3', 'T4')),
+    'rotor_cmd': (T.ROTOR_CMD, None, ('w1', 'w2', 'w3', 'w4')),
+}
 
 
 def _pandas():
@@ -138,6 +150,7 @@ class Flight:
         self.launch = launch            # the graph's RunResult (quad_bringup.launch.launcher)
         self.wall_s: float | None = None        # how long flying it took (s), if flown here
         self._scores: dict = {}
+        self._plant_series: dict[str, TimeSeries] = {}
         if score is not None:
             self._scores[None] = copy.deepcopy(score)
             self.problems = list(score.get('problems') or [])
@@ -204,6 +217,69 @@ class Flight:
         if key not in self._scores:
             self._scores[key] = score_flight(self.data, key)
         return copy.deepcopy(self._scores[key])
+
+    # --- the plant's other recorded series (from the bag, on first use) ------------------
+    @property
+    def wind(self) -> TimeSeries:
+        """The gust velocity (N, 3), columns wx, wy, wz (m/s, world frame), from the bag."""
+        return self.plant_series('wind')
+
+    @property
+    def rotor_speeds(self) -> TimeSeries:
+        """The rotors' applied speeds (N, 4), columns w1..w4 (rad/s), from the bag."""
+        return self.plant_series('rotor_speeds')
+
+    @property
+    def rotor_cmd(self) -> TimeSeries:
+        """The commanded rotor speeds (N, 4), columns w1..w4 (rad/s), from the bag."""
+        return self.plant_series('rotor_cmd')
+
+    def plant_series(self, name: str) -> TimeSeries:
+        """One of `PLANT_SERIES` (wind, rotor_speeds, rotor_thrusts, rotor_cmd), read from
+        the flight's bag when first asked for, on the flight's steps (the first message per
+        stamp; a truncated bag's up to where it can be read). QuadError for a flight kept
+        in memory (no bag: the in-process lean path does not make these messages)."""
+        if name not in PLANT_SERIES:
+            raise QuadError(f'no plant series {name!r} (known: {", ".join(PLANT_SERIES)})')
+        if name not in self._plant_series:
+            self._plant_series[name] = self._read_plant_series(name)
+        return self._plant_series[name]
+
+    def _read_plant_series(self, name: str) -> TimeSeries:
+        from quad_msgs_py.wire import decode_many
+
+        from ..record.bag import BagError, open_bag
+        topic, field, columns = PLANT_SERIES[name]
+        if self.bag is None:
+            raise QuadError(f'{name}: this flight has no bag (flown with no_bag): {topic} '
+                            'is only recorded in a bag; fly it with a bag to read it')
+        try:
+            reader = open_bag(self.bag)
+        except BagError as exc:
+            raise ScoreError(str(exc)) from None
+        payloads = []
+        try:
+            for _, _, _, data in reader.messages([topic]):
+                payloads.append(data)
+        except Exception:  # noqa: BLE001 - a bag cut short: what could be read before it
+            pass
+        type_name = T.MESSAGE_TYPES[topic]
+        try:
+            stamps, values = decode_many(type_name, payloads, field)
+        except ValueError:              # a bad message: the others, one by one
+            rows = []
+            for data in payloads:
+                try:
+                    rows.append(decode_many(type_name, [data], field))
+                except ValueError:
+                    continue
+            stamps = np.concatenate([r[0] for r in rows]) if rows else np.zeros(0, np.int64)
+            values = (np.concatenate([r[1] for r in rows]) if rows
+                      else np.zeros((0, len(columns))))
+        stamps, first = np.unique(stamps, return_index=True)   # the first per stamp
+        values = values[first]
+        keep = np.isin(stamps, self.stamps)                    # on the flight's steps
+        return TimeSeries(name, stamps[keep], values[keep], columns)
 
     @property
     def topics(self) -> dict[str, TimeSeries]:
