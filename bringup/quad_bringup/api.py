@@ -141,7 +141,7 @@ def _fly_inprocess(cfg: dict, out, bag: bool) -> Flight:
         score_json = fly_run(cfg, out, 'inprocess', bag=True)
         return _flight_of(out / 'flight', score_json, cfg, folder=out,
                           wall_s=time.perf_counter() - start)
-    received, _ = receive_in_memory(cfg)
+    received = receive_in_memory(cfg)
     wall = time.perf_counter() - start
     try:
         flight = Flight(received.finish(), folder=out)
@@ -312,9 +312,7 @@ def compare(flights, pairs, metric: str = 'mse', window=None) -> Comparison:
     except ValueError as exc:
         raise ConfigError(f'--compare: {exc}') from None
     _check_paired_counts(pairs, result)
-    comparison = Comparison(result)
-    comparison.problems = problems          # the bags not scored, and warnings
-    return comparison
+    return Comparison(result, problems)
 
 
 class Sweep(Scores):

@@ -138,7 +138,7 @@ def test_the_arrays_are_the_scored_ones(tmp_path):
 
 
 def test_to_pandas(tmp_path):
-    pd = pytest.importorskip('pandas')      # installed by ros2_ws/requirements.txt
+    import pandas as pd                     # pinned in ros2_ws/requirements.txt: it must run
     flight = quad.fly(case='A', seed=5, duration=2, observers='smo', feedback='smo',
                       engine='inprocess', no_bag=True)
     frame = flight.to_pandas()

@@ -35,7 +35,7 @@ def run(args) -> int:
     options = {key: getattr(args, key) for key in (
         'cases', 'seeds', 'feedback', 'engine', 'no_bag', 'out', 'shared_out', 'scheduler',
         'workers', 'quiet', 'config', 'set', 'observers', 'duration')
-        if getattr(args, key) not in (None, False)}
+        if getattr(args, key) is not None and getattr(args, key) is not False}
     sweep = api.sweep(**options)
     print((sweep.out / 'table.md').read_text())
     rate = sweep.summary()['throughput']['sim_s_per_wall_s']

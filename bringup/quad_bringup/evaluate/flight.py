@@ -16,11 +16,11 @@ import numpy as np
 
 from quad_msgs_py import topics as T
 from quad_plant.angles import wrap_angle_error
-from quad_plant.dynamics import ANGLE_INDICES, MEASURED_NAMES
+from quad_plant.dynamics import ANGLE_INDICES, MEASURED_INDICES, MEASURED_NAMES
 
 from ..errors import QuadError
 from .flightdata import FlightData, ScoreError, Series
-from .score import CONTROL_NAMES, score_flight
+from .score import CONTROL_NAMES, score_flight, scored_samples
 
 #: The 12 states, in the state vector's order (eq. 1-3: x, x_dot, y, y_dot, ...): world
 #: position (m) and velocity (m/s), Euler angles roll phi, pitch theta, yaw psi (rad) and
@@ -154,8 +154,14 @@ class Flight:
         if score is not None:
             self._scores[None] = copy.deepcopy(score)
             self.problems = list(score.get('problems') or [])
-        self.outcome = outcome if outcome is not None else self.score()['outcome']
+        self._outcome = outcome
         self.reason = reason
+
+    @property
+    def outcome(self) -> str:
+        """completed, diverged or aborted: the engine's (the graph's launcher's) if it flew
+        here, else its score's."""
+        return self._outcome if self._outcome is not None else self.score()['outcome']
 
     # --- what the flight was -------------------------------------------------------------
     def _run(self, key):
@@ -311,16 +317,15 @@ class Flight:
         values = self.series(name)
         if name in ('truth', 'reference', 'control'):
             raise QuadError(f'error() is of an observer or the measurement, not {name!r}')
-        stamps, it, iv = np.intersect1d(self.truth.stamps, values.stamps, assume_unique=True,
-                                        return_indices=True)
-        if window is not None:
-            t = stamps / 1e9
-            keep = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
-            stamps, it, iv = stamps[keep], it[keep], iv[keep]
-        truth = self.truth.values[it]
-        if values.columns == MEASUREMENT_COLUMNS:
-            truth = truth[:, [STATE_COLUMNS.index(c) for c in MEASUREMENT_COLUMNS]]
-        err = truth - values.values[iv]
+        source = self.data.measurement if name == 'measurement' else self.data.estimates[name]
+        samples = scored_samples(self.data.truth, source, window)   # the scorer's samples
+        if samples is None:
+            return TimeSeries(f'{name} error', np.zeros(0, np.int64),
+                              np.zeros((0, len(values.columns))), values.columns)
+        stamps, truth, estimate = samples
+        if name == 'measurement':
+            truth = truth[:, list(MEASURED_INDICES)]
+        err = truth - estimate
         for j, column in enumerate(values.columns):
             if column in _ANGLES:
                 err[:, j] = wrap_angle_error(err[:, j])
@@ -396,7 +401,9 @@ class Comparison(dict):
     p_wilcoxon, p_holm, significant); ``['left_out']``: the flights without both;
     ``problems``: the bags that could not be scored, and warnings ({bag, reason, scored})."""
 
-    problems: list = []
+    def __init__(self, result: dict, problems=()):
+        super().__init__(result)
+        self.problems = list(problems)
 
     def table(self) -> str:
         """The text table `quad score --compare` prints."""

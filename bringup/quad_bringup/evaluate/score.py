@@ -56,7 +56,7 @@ def _common(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return stamps, ia, ib
 
 
-def _scored_samples(truth, values, window):
+def scored_samples(truth, values, window):
     """(stamps, truth rows, value rows) of the stamps both have within `window`, or None."""
     truth, values = Series.of(truth), Series.of(values)
     stamps, it, iv = _common(truth, values)
@@ -83,7 +83,7 @@ def _mse_of(x_true, est, names, stamps) -> dict:
 def mse_row(truth, values, indices, window=None) -> dict | None:
     """MSE per measured state of `values` (stamp -> vector: a Series or any mapping)
     against truth."""
-    samples = _scored_samples(truth, values, window)
+    samples = scored_samples(truth, values, window)
     if samples is None:
         return None
     stamps, x_true, est = samples
@@ -99,7 +99,7 @@ def mse_rates_row(truth, values, window=None) -> dict | None:
     array = Series.of(values).array
     if array.ndim != 2 or array.shape[1] != 12:
         return None
-    samples = _scored_samples(truth, values, window)
+    samples = scored_samples(truth, values, window)
     if samples is None:
         return None
     stamps, x_true, est = samples

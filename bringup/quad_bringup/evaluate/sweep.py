@@ -104,14 +104,12 @@ def fly_run(cfg: dict, out_dir, engine: str, bag: bool = True) -> dict:
 
 def receive_in_memory(cfg: dict):
     """One in-process flight on the lean path (no CDR: quad_msgs_py.round_trip), received as
-    it is sent: (its FlightData, to be finished; the engine's FlightRecord). Nothing is
-    written."""
+    it is sent: its FlightData, to be finished. Nothing is written."""
     from ..engine.inprocess import fly
     from .flightdata import FlightData
     received = FlightData.receiving(cfg)
-    record = fly(copy.deepcopy(cfg), on_message=received.add_message,
-                 on_values=received.add_values)
-    return received, record
+    fly(copy.deepcopy(cfg), on_message=received.add_message, on_values=received.add_values)
+    return received
 
 
 def score_in_memory(cfg: dict) -> dict:
@@ -119,7 +117,7 @@ def score_in_memory(cfg: dict) -> dict:
     (the score its bag would get, bit for bit), nothing written: `--no-bag` flights,
     `quad study`'s and `quad tune`'s."""
     from .score import score_received
-    return score_received(receive_in_memory(cfg)[0])
+    return score_received(receive_in_memory(cfg))
 
 
 def sweep_task(job: dict) -> dict:
