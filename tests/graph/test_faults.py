@@ -186,7 +186,10 @@ def check_controller(out, sig, r):
     # may land between the controller's three publications of its last step (rotor_cmd
     # first, then control), and inside one: a publication goes to its readers one after
     # the other, so the plant may hold a message the recorder (or an observer) never got.
-    assert k_drop - 1 <= n[T.ROTOR_CMD] <= k_drop, (n, k_drop)
+    # The other way round too: the rotor command of step k_drop itself reached the recorder
+    # but not the plant, which then waited at k_drop (seen once in CI: 1176 rotor commands
+    # recorded, the plant silent-dropping the controller at step 1175).
+    assert k_drop - 1 <= n[T.ROTOR_CMD] <= k_drop + 1, (n, k_drop)
     for topic in (T.CONTROL, T.REFERENCE):
         assert k_drop - 1 <= n[topic] <= k_drop, (topic, n, k_drop)
     # Starved of u_{k-1}: with control k_drop - 1 an observer estimates the step the plant
